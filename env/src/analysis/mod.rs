@@ -1,0 +1,1 @@
+//! Analytic models of the thesis, used as oracles for the simulation.

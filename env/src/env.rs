@@ -1,0 +1,507 @@
+//! One tripod environment: reset, step, observation, reward, episode ends.
+
+use std::collections::VecDeque;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{ActionBounds, EnvConfig};
+use crate::error::{Error, Result};
+use crate::motor::{ControlMode, Motor, MotorCommand};
+use crate::observation::{build_observation, ObservationLayout};
+use crate::physics::{self, InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState};
+use crate::randomization::{sample_episode, EpisodeParams};
+use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS, NUM_LEGS};
+use crate::sensors::{read_sensors, SensorReadings};
+use crate::task::{compute_reward, heading_frame_velocity, RewardInputs, TaskState};
+
+/// Names and units of the per-step diagnostics in [`TripodEnv::info`] (privileged ground
+/// truth for logging and evaluation, never part of the observation).
+pub const INFO_FIELDS: [(&str, &str); 8] = [
+    ("base_x", "m"),
+    ("base_y", "m"),
+    ("base_height", "m"),
+    ("forward_velocity", "m/s"),
+    ("lateral_velocity", "m/s"),
+    ("yaw_rate", "rad/s"),
+    ("tilt", "rad"),
+    ("electrical_power", "W"),
+];
+
+/// Number of [`INFO_FIELDS`].
+pub const INFO_DIM: usize = INFO_FIELDS.len();
+
+/// How a step ended.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepOutcome {
+    /// Sum of the reward terms.
+    pub reward: f32,
+    /// The episode ended in a terminal state (fall, body contact, physics fault).
+    pub terminated: bool,
+    /// The episode hit the step limit.
+    pub truncated: bool,
+    /// The simulation blew up (non-finite or implausible state, or an engine panic); implies
+    /// `terminated`.
+    pub physics_fault: bool,
+}
+
+/// Checks an action against the action space and returns it as an array, clipped when the
+/// config says so. Runs before any simulation work, so a bad action changes nothing.
+pub fn checked_action(
+    action: &[f32],
+    bounds: ActionBounds,
+    env_index: usize,
+) -> Result<[f32; NUM_JOINTS]> {
+    if action.len() != NUM_JOINTS {
+        return Err(Error::BufferSize {
+            name: "action",
+            expected: NUM_JOINTS,
+            actual: action.len(),
+        });
+    }
+    let mut out = [0.0f32; NUM_JOINTS];
+    for (entry, (o, a)) in out.iter_mut().zip(action).enumerate() {
+        if !a.is_finite() {
+            return Err(Error::NonFiniteAction {
+                env_index,
+                entry,
+                joint: JOINT_NAMES[entry],
+                value: *a,
+            });
+        }
+        *o = match bounds {
+            ActionBounds::Clip => a.clamp(-1.0, 1.0),
+            ActionBounds::Error if (-1.0..=1.0).contains(a) => *a,
+            ActionBounds::Error => {
+                return Err(Error::ActionOutOfRange {
+                    env_index,
+                    entry,
+                    joint: JOINT_NAMES[entry],
+                    value: *a,
+                    low: -1.0,
+                    high: 1.0,
+                })
+            }
+        };
+    }
+    Ok(out)
+}
+
+/// A single tripod environment. See the crate docs for the task, observation and reward.
+pub struct TripodEnv {
+    base_cfg: EnvConfig,
+    layout: ObservationLayout,
+    num_reward_terms: usize,
+    episode: EpisodeParams,
+    model: RobotModel,
+    motor: Motor,
+    physics: Option<Box<dyn PhysicsBackend>>,
+    rng: ChaCha8Rng,
+    task: TaskState,
+    last_action: [f32; NUM_JOINTS],
+    readings: SensorReadings,
+    commands: VecDeque<[MotorCommand; NUM_JOINTS]>,
+    elapsed_steps: usize,
+    episode_running: bool,
+    next_push_secs: f64,
+    target_height_m: f64,
+    obs: Vec<f32>,
+    info: [f64; INFO_DIM],
+    leg_contact_enabled: [bool; NUM_LEGS],
+}
+
+impl TripodEnv {
+    /// Creates an env from a config (validated here). Call [`TripodEnv::reset`] before stepping.
+    pub fn new(cfg: EnvConfig) -> Result<Self> {
+        cfg.validate()?;
+        let layout = ObservationLayout::for_task(cfg.task.kind);
+        let model = RobotModel::new(&cfg.robot);
+        let episode = sample_episode(&cfg, &mut ChaCha8Rng::seed_from_u64(0));
+        Ok(Self {
+            num_reward_terms: cfg.task.kind.reward_terms().len(),
+            obs: vec![0.0; layout.dim],
+            layout,
+            motor: Motor::new(&cfg.motor, 1.0),
+            target_height_m: cfg.task.resolved_target_height_m(&model),
+            model,
+            episode,
+            base_cfg: cfg,
+            physics: None,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            task: TaskState::default(),
+            last_action: [0.0; NUM_JOINTS],
+            readings: SensorReadings::default(),
+            commands: VecDeque::new(),
+            elapsed_steps: 0,
+            episode_running: false,
+            next_push_secs: f64::INFINITY,
+            info: [0.0; INFO_DIM],
+            leg_contact_enabled: [true; NUM_LEGS],
+        })
+    }
+
+    /// The config the env was made with.
+    pub fn config(&self) -> &EnvConfig {
+        &self.base_cfg
+    }
+
+    /// The observation layout.
+    pub fn observation_layout(&self) -> &ObservationLayout {
+        &self.layout
+    }
+
+    /// Observation length.
+    pub fn observation_dim(&self) -> usize {
+        self.layout.dim
+    }
+
+    /// Reward term names, in summation order.
+    pub fn reward_terms(&self) -> &'static [&'static str] {
+        self.base_cfg.task.kind.reward_terms()
+    }
+
+    /// Switches each leg's contacts (with the ground and other links) on or off from the next
+    /// reset on (validation: the thesis's two-leg stance without a controller).
+    pub fn set_leg_contact_enabled(&mut self, enabled: [bool; NUM_LEGS]) {
+        self.leg_contact_enabled = enabled;
+    }
+
+    /// Starts an episode. With a seed, the env's generator restarts from it; without, it
+    /// continues. Writes the first observation into `obs_out`.
+    pub fn reset(&mut self, seed: Option<u64>, obs_out: &mut [f32]) -> Result<()> {
+        if obs_out.len() != self.layout.dim {
+            return Err(Error::BufferSize {
+                name: "observation",
+                expected: self.layout.dim,
+                actual: obs_out.len(),
+            });
+        }
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        self.episode = sample_episode(&self.base_cfg, &mut self.rng);
+        let cfg = &self.episode.config;
+        self.model = RobotModel::new(&cfg.robot);
+        self.motor = Motor::new(&cfg.motor, self.episode.motor_strength_scale);
+        self.task = TaskState::sample(&cfg.task, &mut self.rng);
+        self.target_height_m = cfg.task.resolved_target_height_m(&self.model);
+
+        let nominal = cfg.robot.nominal_pose_rad;
+        let noise = cfg.task.reset_joint_noise_rad;
+        let mut q0 = [0.0; NUM_JOINTS];
+        for (j, q) in q0.iter_mut().enumerate() {
+            let [lo, hi] = cfg.robot.joint_limits.of_joint(j % 3);
+            let dq = if noise > 0.0 {
+                self.rng.random_range(-noise..=noise)
+            } else {
+                0.0
+            };
+            *q = (nominal[j % 3] + dq).clamp(lo, hi);
+        }
+        let lowest = (0..NUM_LEGS)
+            .map(|leg| {
+                self.model
+                    .foot_pos_in_base(leg, [q0[3 * leg], q0[3 * leg + 1], q0[3 * leg + 2]])
+                    .z
+            })
+            .fold(f64::INFINITY, f64::min);
+        let init = InitialState {
+            world_from_base: Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, -lowest + cfg.robot.foot_radius_m),
+                UnitQuaternion::identity(),
+            ),
+            joint_pos_rad: q0,
+            linvel_in_world_m_per_s: Vector3::zeros(),
+        };
+        self.reset_to(&init)?;
+        obs_out.copy_from_slice(&self.obs);
+        Ok(())
+    }
+
+    /// Starts an episode from an explicit initial state, keeping the episode parameters and
+    /// command already sampled (used by [`TripodEnv::reset`] and by validation tests).
+    pub fn reset_to(&mut self, init: &InitialState) -> Result<()> {
+        let cfg = &self.episode.config;
+        let params = PhysicsParams {
+            model: self.model.clone(),
+            contact: cfg.contact.clone(),
+            sim: cfg.sim.clone(),
+            joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
+            leg_contact_enabled: self.leg_contact_enabled,
+        };
+        let built = catch_unwind(AssertUnwindSafe(|| physics::build(&params, init)));
+        let mut backend = built.map_err(|_| {
+            Error::invalid(
+                "robot",
+                "(geometry)",
+                "the physics engine rejected the model",
+            )
+        })?;
+        let hold: [MotorCommand; NUM_JOINTS] = std::array::from_fn(|j| match cfg.motor.mode {
+            ControlMode::Position => MotorCommand::Position(init.joint_pos_rad[j]),
+            ControlMode::Voltage => MotorCommand::Voltage(0.0),
+            ControlMode::Torque => MotorCommand::Torque(0.0),
+        });
+        self.commands.clear();
+        self.commands
+            .extend(std::iter::repeat_n(hold, self.episode.latency_steps + 1));
+        // One physics step holding the initial pose, so the first reading already carries the
+        // contact forces and leg loads of standing (as the robot's first reading would).
+        let (drive, _) = self.drive(&hold, backend.state());
+        backend.step(&drive, None);
+        self.physics = Some(backend);
+        self.last_action = [0.0; NUM_JOINTS];
+        self.elapsed_steps = 0;
+        self.episode_running = true;
+        let dr = &cfg.randomization;
+        self.next_push_secs = if dr.enabled && dr.push_interval_secs > 0.0 {
+            dr.push_interval_secs * self.rng.random_range(0.5..1.5)
+        } else {
+            f64::INFINITY
+        };
+        let state = self.physics.as_ref().expect("just built").state().clone();
+        self.observe(&state);
+        self.update_info(&state, 0.0);
+        Ok(())
+    }
+
+    /// The joint drives for `commands` in `state`, and the electrical power drawn (W, motoring
+    /// only).
+    fn drive(
+        &self,
+        commands: &[MotorCommand; NUM_JOINTS],
+        state: &RobotState,
+    ) -> (JointDrive, f64) {
+        let mut drive = JointDrive::default();
+        let mut power = 0.0;
+        for j in 0..NUM_JOINTS {
+            let d = self.motor.drive(
+                commands[j],
+                state.joint_pos_rad[j],
+                state.joint_vel_rad_per_s[j],
+            );
+            drive.torque_nm[j] = d.explicit_torque_nm;
+            drive.damping_nm_s_per_rad[j] = d.damping_nm_s_per_rad;
+            power += (d.voltage_v * d.current_a).max(0.0);
+        }
+        (drive, power)
+    }
+
+    fn observe(&mut self, state: &RobotState) {
+        let cfg = &self.episode.config;
+        self.readings = read_sensors(
+            &cfg.sensors,
+            self.episode.sensor_noise_scale,
+            state,
+            &mut self.rng,
+        );
+        build_observation(
+            cfg.task.kind,
+            &self.readings,
+            cfg.robot.nominal_pose_rad,
+            &self.last_action,
+            &self.task,
+            &mut self.obs,
+        );
+    }
+
+    fn update_info(&mut self, state: &RobotState, power_w: f64) {
+        let p = state.world_from_base.translation.vector;
+        let v = heading_frame_velocity(state);
+        self.info = [
+            p.x,
+            p.y,
+            p.z,
+            v.x,
+            v.y,
+            state.base_angvel_in_world_rad_per_s.z,
+            state.tilt_rad(),
+            power_w,
+        ];
+    }
+
+    /// Advances one control step. `action` is checked first (length, finite, range); on error
+    /// nothing has changed. Writes the observation, the reward terms (length
+    /// `reward_terms().len()`) and returns the outcome.
+    pub fn step(
+        &mut self,
+        action: &[f32],
+        obs_out: &mut [f32],
+        reward_terms_out: &mut [f32],
+    ) -> Result<StepOutcome> {
+        let action = checked_action(action, self.base_cfg.action_bounds, 0)?;
+        self.step_checked(&action, obs_out, reward_terms_out)
+    }
+
+    /// [`TripodEnv::step`] for an action already checked by [`checked_action`].
+    pub fn step_checked(
+        &mut self,
+        action: &[f32; NUM_JOINTS],
+        obs_out: &mut [f32],
+        reward_terms_out: &mut [f32],
+    ) -> Result<StepOutcome> {
+        if obs_out.len() != self.layout.dim {
+            return Err(Error::BufferSize {
+                name: "observation",
+                expected: self.layout.dim,
+                actual: obs_out.len(),
+            });
+        }
+        if reward_terms_out.len() != self.num_reward_terms {
+            return Err(Error::BufferSize {
+                name: "reward_terms",
+                expected: self.num_reward_terms,
+                actual: reward_terms_out.len(),
+            });
+        }
+        if !self.episode_running || self.physics.is_none() {
+            return Err(Error::NeedsReset { env_index: 0 });
+        }
+        let cfg = &self.episode.config;
+        let mc = &cfg.motor;
+        let nominal = cfg.robot.nominal_pose_rad;
+        let limits = &cfg.robot.joint_limits;
+        let command: [MotorCommand; NUM_JOINTS] = std::array::from_fn(|j| {
+            let a = action[j] as f64;
+            match mc.mode {
+                ControlMode::Position => {
+                    let [lo, hi] = limits.of_joint(j % 3);
+                    MotorCommand::Position(
+                        (nominal[j % 3] + a * mc.position_action_scale_rad).clamp(lo, hi),
+                    )
+                }
+                ControlMode::Voltage => MotorCommand::Voltage(a * mc.supply_voltage_v),
+                ControlMode::Torque => MotorCommand::Torque(a * mc.torque_limit_nm),
+            }
+        });
+        let dt = cfg.sim.physics_dt_secs;
+        let decimation = cfg.sim.control_decimation;
+        let mut push = None;
+        let mut physics = self.physics.take().expect("checked above");
+        if physics.state().time_secs >= self.next_push_secs {
+            let dr = &cfg.randomization;
+            let angle = self.rng.random_range(0.0..std::f64::consts::TAU);
+            let dv = self.rng.random_range(0.0..=dr.push_velocity_m_per_s);
+            let mass = cfg.robot.total_mass_kg();
+            push = Some(Vector3::new(angle.cos(), angle.sin(), 0.0) * dv * mass);
+            self.next_push_secs += dr.push_interval_secs * self.rng.random_range(0.5..1.5);
+        }
+        let mut energy_j = 0.0;
+        let mut fault = false;
+        for k in 0..decimation {
+            self.commands.push_back(command);
+            let applied = self
+                .commands
+                .pop_front()
+                .expect("queue holds latency + 1 commands");
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                let (drive, power) = self.drive(&applied, physics.state());
+                physics.step(&drive, if k == 0 { push } else { None });
+                (power, physics.state().is_sane())
+            }));
+            match result {
+                Ok((power, sane)) => {
+                    energy_j += power * dt;
+                    if !sane {
+                        fault = true;
+                        break;
+                    }
+                }
+                Err(_) => {
+                    fault = true;
+                    break;
+                }
+            }
+        }
+        self.elapsed_steps += 1;
+        let prev_action = self.last_action;
+        self.last_action = *action;
+        let outcome = if fault {
+            // The world is unusable: keep the last good observation, end the episode, flag it.
+            reward_terms_out.fill(0.0);
+            self.episode_running = false;
+            self.physics = None;
+            StepOutcome {
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                physics_fault: true,
+            }
+        } else {
+            let state = physics.state().clone();
+            self.physics = Some(physics);
+            self.observe(&state);
+            let cfg = &self.episode.config;
+            let terminated = state.tilt_rad() > cfg.task.max_tilt_rad || state.body_ground_contact;
+            let truncated = !terminated && self.elapsed_steps >= cfg.task.max_episode_steps;
+            let inputs = RewardInputs {
+                state: &state,
+                action,
+                prev_action: &prev_action,
+                energy_j,
+                foot_contact: &self.readings.foot_contact,
+                terminated,
+                target_height_m: self.target_height_m,
+                foot_radius_m: cfg.robot.foot_radius_m,
+            };
+            let reward = compute_reward(&cfg.task, &self.task, &inputs, reward_terms_out);
+            self.update_info(&state, energy_j / (dt * decimation as f64));
+            self.episode_running = !(terminated || truncated);
+            StepOutcome {
+                reward,
+                terminated,
+                truncated,
+                physics_fault: false,
+            }
+        };
+        obs_out.copy_from_slice(&self.obs);
+        Ok(outcome)
+    }
+
+    /// Whether an episode is running (false before the first reset and after an episode end).
+    pub fn episode_running(&self) -> bool {
+        self.episode_running
+    }
+
+    /// Control steps since the last reset.
+    pub fn elapsed_steps(&self) -> usize {
+        self.elapsed_steps
+    }
+
+    /// The ground-truth state (None after a physics fault, until the next reset).
+    pub fn state(&self) -> Option<&RobotState> {
+        self.physics.as_ref().map(|p| p.state())
+    }
+
+    /// The latest sensor readings.
+    pub fn readings(&self) -> &SensorReadings {
+        &self.readings
+    }
+
+    /// Diagnostics of the latest step, in [`INFO_FIELDS`] order.
+    pub fn info(&self) -> &[f64; INFO_DIM] {
+        &self.info
+    }
+
+    /// The latest observation.
+    pub fn observation(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// This episode's task variables (command, lifted leg).
+    pub fn task_state(&self) -> &TaskState {
+        &self.task
+    }
+
+    /// This episode's physical parameters (after domain randomisation).
+    pub fn episode_params(&self) -> &EpisodeParams {
+        &self.episode
+    }
+
+    /// The robot model of this episode.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+}

@@ -1,0 +1,157 @@
+//! Domain randomisation: per-episode physical parameters sampled at reset from the env's
+//! seeded generator (off by default).
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::EnvConfig;
+use crate::error::{Error, Result};
+use crate::validate;
+
+/// Ranges of every randomised parameter. Each `[low, high]` is sampled uniformly per episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomizationConfig {
+    /// Master switch (default: false).
+    pub enabled: bool,
+    /// Factor on each link type's mass and inertia (platform, hip, thigh, shank), sampled per
+    /// type (default: [0.85, 1.15]).
+    pub link_mass_scale: [f64; 2],
+    /// Platform centre-of-mass offset, each horizontal component uniform in +-this, m
+    /// (default: 0.01).
+    pub platform_com_offset_m: f64,
+    /// Foot-ground friction coefficient (default: [0.6, 1.2]).
+    pub friction_coefficient: [f64; 2],
+    /// Coefficient of restitution (default: [0.0, 0.2]).
+    pub restitution: [f64; 2],
+    /// Factor on every motor's torque (default: [0.85, 1.1]).
+    pub motor_strength_scale: [f64; 2],
+    /// Actuation latency, physics steps, inclusive range (default: [0, 3]).
+    pub latency_steps: [usize; 2],
+    /// Factor on every sensor noise std (default: [0.5, 2.0]).
+    pub sensor_noise_scale: [f64; 2],
+    /// Mean time between random pushes on the platform, s; 0 means no pushes (default: 4.0).
+    pub push_interval_secs: f64,
+    /// Largest horizontal velocity change of a push, m/s (default: 0.3).
+    pub push_velocity_m_per_s: f64,
+}
+
+impl Default for RandomizationConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            link_mass_scale: [0.85, 1.15],
+            platform_com_offset_m: 0.01,
+            friction_coefficient: [0.6, 1.2],
+            restitution: [0.0, 0.2],
+            motor_strength_scale: [0.85, 1.1],
+            latency_steps: [0, 3],
+            sensor_noise_scale: [0.5, 2.0],
+            push_interval_secs: 4.0,
+            push_velocity_m_per_s: 0.3,
+        }
+    }
+}
+
+impl RandomizationConfig {
+    pub(crate) fn validate(&self, prefix: &str) -> Result<()> {
+        validate::interval(prefix, "link_mass_scale", self.link_mass_scale, 0.05, 20.0)?;
+        validate::in_range(
+            prefix,
+            "platform_com_offset_m",
+            self.platform_com_offset_m,
+            0.0,
+            0.1,
+        )?;
+        validate::interval(
+            prefix,
+            "friction_coefficient",
+            self.friction_coefficient,
+            0.0,
+            10.0,
+        )?;
+        validate::interval(prefix, "restitution", self.restitution, 0.0, 1.0)?;
+        validate::interval(
+            prefix,
+            "motor_strength_scale",
+            self.motor_strength_scale,
+            0.0,
+            10.0,
+        )?;
+        if self.latency_steps[0] > self.latency_steps[1] || self.latency_steps[1] > 1000 {
+            return Err(Error::invalid(
+                validate::path(prefix, "latency_steps"),
+                format!("{:?}", self.latency_steps),
+                "must be [low, high] with low <= high <= 1000",
+            ));
+        }
+        validate::interval(
+            prefix,
+            "sensor_noise_scale",
+            self.sensor_noise_scale,
+            0.0,
+            100.0,
+        )?;
+        validate::non_negative(prefix, "push_interval_secs", self.push_interval_secs)?;
+        validate::non_negative(prefix, "push_velocity_m_per_s", self.push_velocity_m_per_s)
+    }
+}
+
+/// The physical parameters of one episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeParams {
+    /// The config with masses, friction and restitution as sampled.
+    pub config: EnvConfig,
+    /// Motor torque factor.
+    pub motor_strength_scale: f64,
+    /// Actuation latency, physics steps.
+    pub latency_steps: usize,
+    /// Sensor noise factor.
+    pub sensor_noise_scale: f64,
+}
+
+fn uniform<R: Rng>(rng: &mut R, r: [f64; 2]) -> f64 {
+    if r[0] < r[1] {
+        rng.random_range(r[0]..=r[1])
+    } else {
+        r[0]
+    }
+}
+
+/// Samples an episode's parameters from `base` (returned unchanged when randomisation is off;
+/// the generator is then not advanced, so switching it on changes nothing else).
+pub fn sample_episode<R: Rng>(base: &EnvConfig, rng: &mut R) -> EpisodeParams {
+    let dr = &base.randomization;
+    if !dr.enabled {
+        return EpisodeParams {
+            config: base.clone(),
+            motor_strength_scale: 1.0,
+            latency_steps: base.motor.latency_steps,
+            sensor_noise_scale: 1.0,
+        };
+    }
+    let mut cfg = base.clone();
+    let robot = &mut cfg.robot;
+    for link in [
+        &mut robot.platform,
+        &mut robot.hip,
+        &mut robot.thigh,
+        &mut robot.shank,
+    ] {
+        *link = link.scaled(uniform(rng, dr.link_mass_scale));
+    }
+    let off = dr.platform_com_offset_m;
+    robot.platform.com_in_link_m[0] += uniform(rng, [-off, off]);
+    robot.platform.com_in_link_m[1] += uniform(rng, [-off, off]);
+    cfg.contact.friction_coefficient = uniform(rng, dr.friction_coefficient);
+    cfg.contact.restitution = uniform(rng, dr.restitution);
+    let motor_strength_scale = uniform(rng, dr.motor_strength_scale);
+    let latency_steps = rng.random_range(dr.latency_steps[0]..=dr.latency_steps[1]);
+    let sensor_noise_scale = uniform(rng, dr.sensor_noise_scale);
+    EpisodeParams {
+        config: cfg,
+        motor_strength_scale,
+        latency_steps,
+        sensor_noise_scale,
+    }
+}

@@ -1,0 +1,58 @@
+//! Shared helpers for the contract tests.
+
+use tripod_env::{EnvConfig, SensorConfig, TripodEnv};
+
+/// A config with ideal sensors and no reset noise, for validation against analytic models.
+pub fn validation_config() -> EnvConfig {
+    let mut cfg = EnvConfig::default();
+    cfg.sensors = SensorConfig::ideal();
+    cfg.task.reset_joint_noise_rad = 0.0;
+    cfg
+}
+
+/// FNV-1a over a stream of 64-bit words: a stable hash independent of std's hasher.
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv(pub u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    /// Mixes in one word.
+    pub fn word(&mut self, w: u64) {
+        for b in w.to_le_bytes() {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    /// Mixes in f32 values bit for bit.
+    pub fn f32s(&mut self, xs: &[f32]) {
+        xs.iter().for_each(|x| self.word(x.to_bits() as u64));
+    }
+    /// Mixes in f64 values bit for bit.
+    pub fn f64s(&mut self, xs: &[f64]) {
+        xs.iter().for_each(|x| self.word(x.to_bits()));
+    }
+    /// Mixes in flags.
+    pub fn bools(&mut self, xs: &[bool]) {
+        xs.iter().for_each(|x| self.word(*x as u64));
+    }
+}
+
+/// Runs `env` with zero actions for `steps` control steps, calling `f` after each.
+pub fn run_zero_actions(env: &mut TripodEnv, steps: usize, mut f: impl FnMut(&TripodEnv)) {
+    let mut obs = vec![0.0; env.observation_dim()];
+    let mut terms = vec![0.0; env.reward_terms().len()];
+    for _ in 0..steps {
+        let out = env
+            .step(&[0.0; 9], &mut obs, &mut terms)
+            .expect("valid step");
+        f(env);
+        if out.terminated || out.truncated {
+            break;
+        }
+    }
+}
