@@ -188,17 +188,30 @@ impl JointLimits {
     }
 }
 
+/// Semi-simple preset: mass of the hip and of the shank, as a fraction of the leg's.
+///
+/// The thesis's model has them massless. rapier's impulse joints cannot carry the stance load
+/// through links much lighter than the ~20 N they transmit warrants: at 1 g per link the
+/// joints drifted apart by centimetres under load (at any iteration count), at 20 g by 7 mm,
+/// at 50 g they held. So the preset keeps 5% of the leg in each of them (90% at the knee).
+pub const SEMI_SIMPLE_MINOR_LINK_FRACTION: f64 = 0.05;
+
+/// Simple preset: factor on every leg link's prototype mass (legs then weigh 10% of before,
+/// 1.7% of the robot; see [`SEMI_SIMPLE_MINOR_LINK_FRACTION`] for why not less).
+pub const SIMPLE_LEG_MASS_FACTOR: f64 = 0.1;
+
 /// The thesis's model hierarchy, as mass distributions of the same geometry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MassPreset {
     /// Every link's mass and inertia as in the prototype's xacro (6.3 kg in all).
     Full,
-    /// Each leg's mass lumped into a point mass at its knee (the thesis's semi-simple model);
-    /// hip and shank carry 1 g each. Total mass unchanged.
+    /// Each leg's mass lumped into a point mass at its knee (the thesis's semi-simple model),
+    /// up to [`SEMI_SIMPLE_MINOR_LINK_FRACTION`] left in hip and shank. Total mass unchanged.
     SemiSimple,
-    /// Legs much lighter than the platform: every leg link at 1% of its prototype mass, the
-    /// platform carrying the rest of the 6.3 kg (the thesis's simple model).
+    /// Legs much lighter than the platform: every leg link at [`SIMPLE_LEG_MASS_FACTOR`] of
+    /// its prototype mass, the platform carrying the rest of the 6.3 kg (the thesis's simple
+    /// model).
     Simple,
 }
 
@@ -295,7 +308,7 @@ impl RobotConfig {
             }
             MassPreset::SemiSimple => {
                 let leg = proto.leg_mass_kg() * total / proto.total_mass_kg();
-                let tiny = 1e-3;
+                let tiny = SEMI_SIMPLE_MINOR_LINK_FRACTION * leg;
                 self.hip = LinkInertial::point(tiny, [self.hip_length_m / 2.0, 0.0, 0.0]);
                 self.shank = LinkInertial::point(tiny, [self.shank_length_m / 2.0, 0.0, 0.0]);
                 self.thigh = LinkInertial::point(leg - 2.0 * tiny, [self.thigh_length_m, 0.0, 0.0]);
@@ -304,7 +317,7 @@ impl RobotConfig {
                     LinkInertial::disc(platform, self.platform_radius_m, self.platform_thickness_m);
             }
             MassPreset::Simple => {
-                let f = 0.01;
+                let f = SIMPLE_LEG_MASS_FACTOR;
                 self.hip = LinkInertial::box_link(0.1 * f, self.hip_length_m, w);
                 self.thigh = LinkInertial::box_link(0.5 * f, self.thigh_length_m, w);
                 self.shank = LinkInertial::box_link(0.5 * f, self.shank_length_m, w);
@@ -567,7 +580,7 @@ mod tests {
             c.validate("robot").unwrap();
         }
         let simple = RobotConfig::with_mass_preset(MassPreset::Simple);
-        assert!(simple.leg_mass_kg() < 0.01 * simple.platform.mass_kg);
+        assert!(3.0 * simple.leg_mass_kg() < 0.02 * simple.total_mass_kg());
     }
 
     #[test]
