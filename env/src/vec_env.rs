@@ -66,16 +66,16 @@ pub struct VecBuffers {
 }
 
 enum Executor {
-    Serial,
     Global,
     Pool(rayon::ThreadPool),
 }
 
 impl Executor {
+    /// Runs `f` so that the parallel iterators inside it use this executor's threads.
     fn run<F: FnOnce() + Send>(&self, f: F) {
         match self {
             Executor::Pool(pool) => pool.install(f),
-            _ => f(),
+            Executor::Global => f(),
         }
     }
 }
@@ -106,7 +106,7 @@ pub struct VecEnv {
 
 impl VecEnv {
     /// `num_envs` copies of `cfg`. `num_threads`: `None` uses rayon's global pool (all cores),
-    /// `Some(1)` steps on the calling thread, `Some(n)` builds a dedicated pool of `n` threads.
+    /// `Some(n)` builds a dedicated pool of `n` threads (`Some(1)`: one worker, no parallelism).
     pub fn new(
         cfg: EnvConfig,
         num_envs: usize,
@@ -118,7 +118,6 @@ impl VecEnv {
         }
         let executor = match num_threads {
             Some(0) => return Err(Error::invalid("num_threads", 0, "must be >= 1")),
-            Some(1) => Executor::Serial,
             None => Executor::Global,
             Some(n) => Executor::Pool(
                 rayon::ThreadPoolBuilder::new()
