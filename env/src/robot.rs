@@ -197,7 +197,7 @@ impl JointLimits {
 pub const SEMI_SIMPLE_MINOR_LINK_FRACTION: f64 = 0.05;
 
 /// Simple preset: factor on every leg link's prototype mass (legs then weigh 10% of before,
-/// 1.7% of the robot; see [`SEMI_SIMPLE_MINOR_LINK_FRACTION`] for why not less).
+/// 5% of the robot; see [`SEMI_SIMPLE_MINOR_LINK_FRACTION`] for why not less).
 pub const SIMPLE_LEG_MASS_FACTOR: f64 = 0.1;
 
 /// The thesis's model hierarchy, as mass distributions of the same geometry.
@@ -580,7 +580,8 @@ mod tests {
             c.validate("robot").unwrap();
         }
         let simple = RobotConfig::with_mass_preset(MassPreset::Simple);
-        assert!(3.0 * simple.leg_mass_kg() < 0.02 * simple.total_mass_kg());
+        // Legs together carry about 5% of the robot (0.33 of 6.3 kg).
+        assert!(3.0 * simple.leg_mass_kg() < 0.06 * simple.total_mass_kg());
     }
 
     #[test]
