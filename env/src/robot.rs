@@ -308,10 +308,11 @@ impl RobotConfig {
             }
             MassPreset::SemiSimple => {
                 let leg = proto.leg_mass_kg() * total / proto.total_mass_kg();
-                let tiny = SEMI_SIMPLE_MINOR_LINK_FRACTION * leg;
-                self.hip = LinkInertial::point(tiny, [self.hip_length_m / 2.0, 0.0, 0.0]);
-                self.shank = LinkInertial::point(tiny, [self.shank_length_m / 2.0, 0.0, 0.0]);
-                self.thigh = LinkInertial::point(leg - 2.0 * tiny, [self.thigh_length_m, 0.0, 0.0]);
+                let minor = SEMI_SIMPLE_MINOR_LINK_FRACTION * leg;
+                self.hip = LinkInertial::point(minor, [self.hip_length_m / 2.0, 0.0, 0.0]);
+                self.shank = LinkInertial::point(minor, [self.shank_length_m / 2.0, 0.0, 0.0]);
+                self.thigh =
+                    LinkInertial::point(leg - 2.0 * minor, [self.thigh_length_m, 0.0, 0.0]);
                 let platform = total - NUM_LEGS as f64 * leg;
                 self.platform =
                     LinkInertial::disc(platform, self.platform_radius_m, self.platform_thickness_m);
