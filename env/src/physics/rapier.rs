@@ -54,6 +54,18 @@ fn to_glam(v: &Vector3<f64>) -> Vec3 {
     Vec3::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// `a` moved into [-pi, pi] by one turn at most (enough for angles and one-step differences).
+fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a > PI {
+        a - TAU
+    } else if a < -PI {
+        a + TAU
+    } else {
+        a
+    }
+}
+
 /// Joint frame whose x axis is the joint axis (rapier's revolute joints turn about frame x).
 fn align_x_to(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(UnitQuaternion::identity)
@@ -297,23 +309,12 @@ impl RapierBackend {
             let rot1 = *parent.rotation() * info.frame_in_parent.rotation;
             let rot2 = *child.rotation() * info.frame_in_child.rotation;
             let rel = rot1.inverse() * rot2;
-            let mut angle = 2.0 * (rel.x as f64).atan2(rel.w as f64);
-            if angle > std::f64::consts::PI {
-                angle -= std::f64::consts::TAU;
-            } else if angle < -std::f64::consts::PI {
-                angle += std::f64::consts::TAU;
-            }
+            let angle = wrap_angle(2.0 * (rel.x as f64).atan2(rel.w as f64));
             // Joint velocity by finite difference of the angle over the step, as an encoder-based
             // driver measures it: the bodies' relative angular velocity right after rapier's
             // step still carries position-correction residue of ~0.5 rad/s on the light links.
             state.joint_vel_rad_per_s[j] = if after_step {
-                let mut d = angle - state.joint_pos_rad[j];
-                if d > std::f64::consts::PI {
-                    d -= std::f64::consts::TAU;
-                } else if d < -std::f64::consts::PI {
-                    d += std::f64::consts::TAU;
-                }
-                d / self.dt
+                wrap_angle(angle - state.joint_pos_rad[j]) / self.dt
             } else {
                 (child.angvel() - parent.angvel()).dot(rot2 * Vec3::X) as f64
             };
