@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# Runs every test of the project: the Rust workspace (unit, contract and doc tests), in
-# release mode because the physics validation and determinism tests simulate minutes.
+# Runs every test of the project: the Rust workspace (unit, contract, physics-validation and
+# doc tests, in release mode because they simulate minutes), then the Python suite
+# (gymnasium/SB3 checkers, autoreset equivalence, errors, subprocesses, a PPO smoke test,
+# stub checks) against the native module built into .venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup)" >&2; exit 1; }
-cargo test --release --workspace
+cargo test --release
+bash scripts/setup-python.sh
+.venv/bin/python -m pytest tests/python -q "$@"

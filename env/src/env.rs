@@ -276,9 +276,9 @@ impl TripodEnv {
     ) -> (JointDrive, f64) {
         let mut drive = JointDrive::default();
         let mut power = 0.0;
-        for j in 0..NUM_JOINTS {
+        for (j, command) in commands.iter().enumerate() {
             let d = self.motor.drive(
-                commands[j],
+                *command,
                 state.joint_pos_rad[j],
                 state.joint_vel_rad_per_s[j],
             );

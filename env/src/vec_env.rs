@@ -71,6 +71,22 @@ enum Executor {
 }
 
 impl Executor {
+    fn new(num_threads: Option<usize>) -> Result<Self> {
+        Ok(match num_threads {
+            Some(0) => return Err(Error::invalid("num_threads", 0, "must be >= 1")),
+            None => Executor::Global,
+            Some(n) => Executor::Pool(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .map_err(|e| Error::ThreadPool {
+                        num_threads: n,
+                        message: e.to_string(),
+                    })?,
+            ),
+        })
+    }
+
     /// Runs `f` so that the parallel iterators inside it use this executor's threads.
     fn run<F: FnOnce() + Send>(&self, f: F) {
         match self {
@@ -116,19 +132,7 @@ impl VecEnv {
         if num_envs == 0 {
             return Err(Error::invalid("num_envs", 0, "must be >= 1"));
         }
-        let executor = match num_threads {
-            Some(0) => return Err(Error::invalid("num_threads", 0, "must be >= 1")),
-            None => Executor::Global,
-            Some(n) => Executor::Pool(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build()
-                    .map_err(|e| Error::ThreadPool {
-                        num_threads: n,
-                        message: e.to_string(),
-                    })?,
-            ),
-        };
+        let executor = Executor::new(num_threads)?;
         let envs = (0..num_envs)
             .map(|_| TripodEnv::new(cfg.clone()))
             .collect::<Result<Vec<_>>>()?;
@@ -156,6 +160,14 @@ impl VecEnv {
             slots: (0..num_envs).map(|_| Slot::default()).collect(),
             buffers,
         })
+    }
+
+    /// Replaces the worker pool (same meaning of `num_threads` as in [`VecEnv::new`]). Results
+    /// do not depend on it. After `fork()`, the child inherits no worker threads: a dedicated
+    /// pool must be rebuilt there before the next step (the Python bridge does it).
+    pub fn set_num_threads(&mut self, num_threads: Option<usize>) -> Result<()> {
+        self.executor = Executor::new(num_threads)?;
+        Ok(())
     }
 
     /// Number of envs.

@@ -1,0 +1,17 @@
+"""Shared fixtures of the Python suite (runs against the installed tripod_gym)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tripod_gym  # noqa: F401  (registers the env ids)
+
+#: Settings that end episodes early on random actions: a short time limit (truncations) and
+#: a strict tilt limit (terminations), so autoreset paths are exercised within ~100 steps.
+EARLY_END = dict(task_max_episode_steps=25, task_max_tilt_rad=0.08)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)

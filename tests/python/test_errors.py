@@ -1,0 +1,143 @@
+"""Bad input gets a clear, specific exception and loses nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tripod_gym
+from tripod_gym import errors
+
+
+def _trace(env, actions):
+    return [env.step(a)[0] for a in actions]
+
+
+@pytest.mark.parametrize(
+    "bad, exc",
+    [
+        (np.zeros(8, np.float32), errors.ActionShapeError),
+        (np.zeros((1, 9), np.float32), errors.ActionShapeError),
+        (np.array(["a"] * 9), errors.ActionDtypeError),
+        (np.full(9, np.nan, np.float32), errors.NonFiniteActionError),
+        (np.full(9, np.inf), errors.NonFiniteActionError),
+        (np.full(9, 1.5, np.float32), errors.ActionOutOfRangeError),
+    ],
+)
+def test_bad_action_raises_and_changes_nothing(bad, exc) -> None:
+    actions = np.random.default_rng(0).uniform(-1, 1, (5, 9)).astype(np.float32)
+    ref = tripod_gym.WalkEnv()
+    ref.reset(seed=1)
+    expected = _trace(ref, actions)
+    env = tripod_gym.WalkEnv()
+    env.reset(seed=1)
+    env.step(actions[0])
+    with pytest.raises(exc) as info:
+        env.step(bad)
+    assert isinstance(info.value, errors.TripodError) and isinstance(info.value, ValueError)
+    got = [expected[0]] + _trace(env, actions[1:])
+    for a, b in zip(expected, got):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_non_finite_error_names_the_joint() -> None:
+    env = tripod_gym.StandEnv()
+    env.reset(seed=0)
+    action = np.zeros(9, np.float32)
+    action[4] = np.nan
+    with pytest.raises(errors.NonFiniteActionError) as info:
+        env.step(action)
+    assert info.value.joint == "leg_b_hip_pitch" and info.value.entry == 4
+
+
+def test_vector_bad_action_changes_no_env() -> None:
+    env = tripod_gym.TripodVectorEnv(3, task="stand")
+    obs0, _ = env.reset(seed=0)
+    actions = np.zeros((3, 9), np.float32)
+    actions[2, 0] = np.nan
+    with pytest.raises(errors.NonFiniteActionError) as info:
+        env.step(actions)
+    assert info.value.env_index == 2
+    with pytest.raises(errors.ActionShapeError):
+        env.step(np.zeros((2, 9), np.float32))
+    ref = tripod_gym.TripodVectorEnv(3, task="stand")
+    ref.reset(seed=0)
+    good = np.zeros((3, 9), np.float32)
+    np.testing.assert_array_equal(env.step(good)[0], ref.step(good)[0])
+
+
+def test_clip_mode_accepts_out_of_range() -> None:
+    env = tripod_gym.StandEnv(action_bounds="clip")
+    env.reset(seed=0)
+    env.step(np.full(9, 3.0))
+    with pytest.raises(errors.NonFiniteActionError):
+        env.step(np.full(9, np.nan))
+
+
+def test_config_errors_name_field_and_range(tmp_path) -> None:
+    with pytest.raises(errors.ConfigError) as info:
+        tripod_gym.StandEnv(sim_physics_dt_secs=-0.001)
+    assert info.value.field == "sim.physics_dt_secs"
+    assert "[" in str(info.value)  # the allowed range is in the message
+    with pytest.raises(errors.ConfigError, match="sim_physics_dt_secs"):
+        tripod_gym.StandEnv(physics_dt_secs=0.001)  # missing section prefix: a hint is given
+    with pytest.raises(errors.ConfigError, match="physics_dt"):
+        tripod_gym.StandEnv(sim_physics_dt=0.001)
+    with pytest.raises(errors.ConfigError, match="mass_preset"):
+        tripod_gym.StandEnv(robot_mass_preset="heavy")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sim\n")
+    with pytest.raises(errors.ConfigError, match="bad.toml"):
+        tripod_gym.StandEnv(config=str(bad))
+    with pytest.raises(errors.TripodIOError):
+        tripod_gym.StandEnv(config=str(tmp_path / "missing.toml"))
+    with pytest.raises(errors.ConfigError):
+        tripod_gym.TripodVectorEnv(2, task="stand", autoreset_mode="sometimes")
+    with pytest.raises(ValueError):
+        tripod_gym.TripodVectorEnv(2, task="stand", num_threads=0)
+
+
+def test_step_before_reset() -> None:
+    env = tripod_gym.StandEnv()
+    with pytest.raises(errors.ResetNeeded):
+        env.step(np.zeros(9, np.float32))
+    vec = tripod_gym.TripodVectorEnv(2, task="stand")
+    with pytest.raises(errors.ResetNeeded):
+        vec.step(np.zeros((2, 9), np.float32))
+
+
+def test_physics_fault_is_an_episode_end_not_a_crash() -> None:
+    # Ideal torque mode with an absurd torque limit blows the world up (as in the Rust
+    # contract test); the env must end the episode with the flag, and keep working after reset.
+    env = tripod_gym.StandEnv(motor_mode="torque", motor_torque_limit_nm=1e7)
+    env.reset(seed=0)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(np.ones(9, np.float32))
+        if terminated:
+            break
+    assert info["physics_fault"] and terminated and not truncated and reward == 0.0
+    assert np.isfinite(obs).all()
+    assert env.ground_truth() is None
+    env.reset(seed=1)
+    assert not env.step(np.zeros(9, np.float32))[4]["physics_fault"]
+    # In a batch only the faulting env ends.
+    def run(kick_first: bool):
+        vec = tripod_gym.TripodVectorEnv(2, task="stand", motor_mode="torque",
+                                         motor_torque_limit_nm=1e7)
+        vec.reset(seed=0)
+        kick = np.zeros((2, 9), np.float32)
+        kick[0] = 1.0 if kick_first else 0.0
+        faults, others = 0, []
+        for _ in range(20):
+            obs, rew, term, trunc, info = vec.step(kick)
+            assert not info["physics_fault"][1]
+            faults += int(info["physics_fault"][0])
+            others.append((obs[1], rew[1], term[1], trunc[1]))
+        return faults, others
+
+    faults, with_kick = run(True)
+    quiet_faults, without = run(False)
+    assert faults > 0 and quiet_faults == 0
+    for a, b in zip(with_kick, without):  # the neighbour never noticed
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:] == b[1:]

@@ -1,0 +1,137 @@
+"""gymnasium compliance: env checker, registration, spaces, seeding, config keywords."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tripod_gym
+
+
+@pytest.mark.parametrize("env_id", list(tripod_gym.ENV_IDS))
+def test_gymnasium_check_env(env_id: str) -> None:
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        # Includes step determinism under equal seeds and the check that reset/step do not
+        # return the same (reused) array objects.
+        check_env(env.unwrapped, skip_render_check=True)
+    # Only the unbounded-observation notice is expected (joint velocities, loads and rates
+    # have no hard bound; finite fake bounds would make `obs in space` fail).
+    unexpected = [w for w in caught if "infinity" not in str(w.message)]
+    assert not unexpected, [str(w.message) for w in unexpected]
+
+
+@pytest.mark.parametrize("env_id", list(tripod_gym.ENV_IDS))
+def test_sb3_check_env_no_warnings(env_id: str) -> None:
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_checker.check_env(env, warn=True)
+
+
+def test_reward_terms_sum_to_reward_and_info_keys_stable(rng: np.random.Generator) -> None:
+    env = tripod_gym.WalkEnv()
+    _, info0 = env.reset(seed=3)
+    for _ in range(20):
+        _, reward, _, _, info = env.step(rng.uniform(-0.5, 0.5, 9).astype(np.float32))
+        assert list(info) == list(info0)
+        total = np.float32(0)
+        for term in env.reward_terms:
+            total = np.float32(total + np.float32(info[f"reward_{term}"]))
+        assert total == np.float32(reward)
+
+
+def test_spaces_follow_config() -> None:
+    walk = tripod_gym.WalkEnv()
+    stand = tripod_gym.StandEnv()
+    layout = tripod_gym._native.observation_layout("walk")
+    assert walk.observation_space.shape == (sum(b[2] for b in layout),)
+    assert walk.observation_space.shape[0] == stand.observation_space.shape[0] + 3
+    assert walk.action_space.shape == (9,) and walk.action_space.dtype == np.float32
+    fast = tripod_gym.StandEnv(sim_physics_dt_secs=0.001, sim_control_decimation=10)
+    assert fast.metadata["render_fps"] == 100
+
+
+def test_seeding_contract() -> None:
+    a, b = tripod_gym.WalkEnv(), tripod_gym.WalkEnv()
+    oa, _ = a.reset(seed=7)
+    ob, _ = b.reset(seed=7)
+    np.testing.assert_array_equal(oa, ob)
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 9)).astype(np.float32)
+    for act in actions:
+        ra, rb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ra[0], rb[0])
+        assert ra[1:4] == rb[1:4]
+    # Unseeded envs draw entropy: two fresh envs start from different commands.
+    c, d = tripod_gym.WalkEnv(), tripod_gym.WalkEnv()
+    c.reset(), d.reset()
+    assert c.command != d.command
+
+
+def test_config_keywords_and_file(tmp_path) -> None:
+    env = tripod_gym.StandEnv(
+        robot_platform_mass_kg=2.5,
+        task={"max_episode_steps": 12},
+        motor_preset="thesis-prototype",
+        robot_mass_preset="semi-simple",
+        task_weights_alive=2.0,
+    )
+    cfg = env.config
+    assert cfg["robot"]["platform"]["mass_kg"] == 2.5
+    assert cfg["task"]["max_episode_steps"] == 12
+    assert cfg["task"]["weights"]["alive"] == 2.0
+    path = tmp_path / "cfg.toml"
+    path.write_text('[task]\nkind = "walk"\nmax_episode_steps = 7\n')
+    from_file = tripod_gym.TripodEnv(config=str(path), task_max_episode_steps=9)
+    assert from_file.task == "walk" and from_file.config["task"]["max_episode_steps"] == 9
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(9, np.float32))[3] for _ in range(12)]
+    assert ends == [False] * 11 + [True]  # truncation exactly at max_episode_steps
+
+
+def test_every_default_field_is_a_keyword() -> None:
+    from tripod_gym.config import _place, leaf_paths
+
+    paths = leaf_paths()
+    assert ("sim", "physics_dt_secs") in paths and ("robot", "platform_radius_m") in paths
+    names = tripod_gym.field_names()
+    assert len(set(names)) == len(names)
+    for path in paths:
+        placed: dict = {}
+        _place("_".join(path), "sentinel", placed)
+        node = placed
+        for key in path[:-1]:
+            assert list(node) == [key], (path, placed)
+            node = node[key]
+        assert node == {path[-1]: "sentinel"}, (path, placed)
+    # And end to end, through the core's validation.
+    cfg = tripod_gym.StandEnv(robot_platform_radius_m=0.1, robot_platform_mass_kg=2.0).config
+    assert cfg["robot"]["platform_radius_m"] == 0.1 and cfg["robot"]["platform"]["mass_kg"] == 2.0
+
+
+def test_pickle_round_trip() -> None:
+    env = tripod_gym.WalkEnv(task_max_episode_steps=50)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.config_toml == env.config_toml
+    o1, _ = env.reset(seed=5)
+    o2, _ = clone.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+
+
+def test_make_vec_vector_entry_point() -> None:
+    venv = gym.make_vec("tripod_gym/Walk-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, tripod_gym.TripodVectorEnv)
+    obs, info = venv.reset(seed=0)
+    assert obs.shape == (8, venv.single_observation_space.shape[0]) and obs.dtype == np.float32
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    assert venv.observation_space.shape == obs.shape
+    obs2, rew, term, trunc, info = venv.step(venv.action_space.sample())
+    assert rew.shape == (8,) and term.dtype == np.bool_ and obs2 is not obs
+    assert info["_reward_alive"].all()

@@ -1,0 +1,104 @@
+"""PPO through TripodVecEnv learns, and the train/evaluate commands produce a complete run.
+
+Why the Stand smoke test measures what it does: the nominal pose already stands, so an
+untrained policy rarely falls; what it loses is the penalty for its own exploration noise
+(action rate, control effort, height and tilt error), about 0.1 per step against the 1.0
+alive bonus. Learning shows as that penalty shrinking. 40k steps (about 25 s on 2 cores)
+reduce it reliably (measured: 45.1 -> 46.2 of at most ~50, 14 standard errors, with
+the exploration std falling from 1.0 to 0.78); the test asks that the mean return of the last 80 episodes exceed that of
+the first 80 by more than four standard errors.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+
+def test_ppo_improves_stand_return() -> None:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from tripod_gym.sb3 import TripodVecEnv
+
+    torch.set_num_threads(1)
+    returns: list[float] = []
+
+    class Recorder(VecMonitor):
+        def step_wait(self):  # type: ignore[no-untyped-def]
+            obs, rew, done, infos = super().step_wait()
+            returns.extend(info["episode"]["r"] for info in infos if "episode" in info)
+            return obs, rew, done, infos
+
+    # gamma 0.9: Stand's penalties are immediate, so a short horizon keeps the advantage
+    # estimates quiet; VecNormalize discounts returns with the same gamma.
+    env = VecNormalize(Recorder(TripodVecEnv(16, task="stand", task_max_episode_steps=50)),
+                       gamma=0.9)
+    env.seed(0)
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=512, n_epochs=10,
+                learning_rate=3e-3, gamma=0.9, seed=0, device="cpu",
+                policy_kwargs=dict(log_std_init=0.0))
+    model.learn(40_960)
+    first, last = np.array(returns[:80]), np.array(returns[-80:])
+    se = np.sqrt(first.var() / len(first) + last.var() / len(last))
+    print(f"return first {first.mean():.3f}, last {last.mean():.3f}, se {se:.3f}")
+    assert last.mean() > first.mean() + 4 * se, (first.mean(), last.mean(), se)
+
+
+def test_train_and_evaluate_commands(tmp_path) -> None:
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "walk", "--algo", "ppo",
+           "--timesteps", "4096", "--n-envs", "4", "--run-dir", str(run), "--eval-every", "2048",
+           "--eval-episodes", "2", "--no-progress", "--set", "task_max_episode_steps=40"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    for name in ("model.zip", "vecnormalize.pkl", "policy.npz", "learning_curve.png",
+                 "config.toml", "hyperparams.yml", "summary.json", "monitor.csv"):
+        assert (run / name).exists(), name
+    assert any((run / "tensorboard").iterdir())
+    assert "evaluate" in out.stdout
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["timesteps"] == 4096 and len(summary["eval_mean_return"]) >= 1
+    ev = subprocess.run([sys.executable, "-m", "tripod_gym", "evaluate", str(run),
+                         "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.npz")],
+                        capture_output=True, text=True, timeout=600)
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    assert "falls per episode" in ev.stdout and "forward velocity" in ev.stdout
+    stats = json.loads((run / "evaluation.json").read_text())
+    assert stats["episodes"] == 3 and stats["mean_length"] <= 40
+    rec = np.load(tmp_path / "r.npz")
+    assert rec["actions"].shape[1:] == (3, 9)
+
+
+def test_exported_policy_matches_torch(tmp_path) -> None:
+    """policy.npz, run by plain numpy, reproduces the SB3 policy's deterministic actions."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import export_policy_npz
+
+    env = VecNormalize(TripodVecEnv(2, task="walk"))
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=1, device="cpu")
+    model.learn(64)
+    export_policy_npz(model, env, tmp_path / "p.npz")
+    p = np.load(tmp_path / "p.npz")
+    obs = env.get_original_obs()
+    x = np.clip((obs - p["obs_mean"]) / np.sqrt(p["obs_var"] + p["obs_epsilon"]),
+                -p["obs_clip"], p["obs_clip"])
+    n = int(p["num_layers"])
+    for k in range(n):
+        x = x @ p[f"layer{k}_weight"].T + p[f"layer{k}_bias"]
+        if k < n - 1:
+            x = np.tanh(x) if str(p["activation"]) == "Tanh" else np.maximum(x, 0)
+    with torch.no_grad():
+        expected, _ = model.predict(env.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(np.clip(x, -1, 1), expected, atol=1e-5)

@@ -1,0 +1,91 @@
+"""tripod-gym: the three-legged tripod robot of the NTNU thesis (2019) as fast, vectorised,
+deterministic gymnasium and stable-baselines3 environments, simulated in Rust.
+
+``import tripod_gym`` registers ``tripod_gym/Stand-v0``, ``tripod_gym/Walk-v0`` and
+``tripod_gym/LiftLeg-v0`` for ``gymnasium.make`` (a :class:`TripodEnv`) and
+``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` (a native
+:class:`TripodVectorEnv`). The SB3 ``VecEnv`` is :class:`tripod_gym.sb3.TripodVecEnv`.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from . import _native
+from .config import build_config, default_config, field_names
+from .envs import LiftLegEnv, StandEnv, TripodEnv, WalkEnv
+from .errors import (
+    ActionDtypeError,
+    ActionError,
+    ActionOutOfRangeError,
+    ActionShapeError,
+    ConfigError,
+    InternalError,
+    NonFiniteActionError,
+    ResetNeeded,
+    ShapeError,
+    TripodError,
+    TripodIOError,
+)
+from .vector import TripodVectorEnv
+
+__version__: str = _native.__version__
+
+#: Registered ids and their task.
+ENV_IDS = {
+    "tripod_gym/Stand-v0": "stand",
+    "tripod_gym/Walk-v0": "walk",
+    "tripod_gym/LiftLeg-v0": "lift-leg",
+}
+
+_CLASSES = {"stand": "StandEnv", "walk": "WalkEnv", "lift-leg": "LiftLegEnv"}
+_VECTOR = {"stand": "make_stand", "walk": "make_walk", "lift-leg": "make_lift_leg"}
+
+
+def default_config_toml() -> str:
+    """The full default config, every field, as TOML."""
+    return str(_native.default_config_toml())
+
+
+def register_envs() -> None:
+    """Registers the env ids with gymnasium (done on import; idempotent)."""
+    for env_id, task in ENV_IDS.items():
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point=f"tripod_gym.envs:{_CLASSES[task]}",
+            vector_entry_point=f"tripod_gym.vector:{_VECTOR[task]}",
+            # The env truncates itself at task.max_episode_steps (reported in its info), so no
+            # TimeLimit wrapper; gymnasium.make(..., max_episode_steps=N) still adds one.
+            max_episode_steps=None,
+            disable_env_checker=False,
+        )
+
+
+register_envs()
+
+__all__ = [
+    "ENV_IDS",
+    "TripodEnv",
+    "StandEnv",
+    "WalkEnv",
+    "LiftLegEnv",
+    "TripodVectorEnv",
+    "build_config",
+    "default_config",
+    "default_config_toml",
+    "field_names",
+    "register_envs",
+    "TripodError",
+    "ConfigError",
+    "ActionError",
+    "ActionShapeError",
+    "ActionDtypeError",
+    "NonFiniteActionError",
+    "ActionOutOfRangeError",
+    "ShapeError",
+    "ResetNeeded",
+    "TripodIOError",
+    "InternalError",
+]

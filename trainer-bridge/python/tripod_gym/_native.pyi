@@ -1,0 +1,91 @@
+"""Type stubs of the native module (checked against the built module by mypy.stubtest)."""
+
+from typing import Any, final
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "load_config_file", "normalize_config", "observation_layout", "reward_terms"]
+
+__version__: str
+INFO_FIELDS: list[tuple[str, str]]
+JOINT_NAMES: list[str]
+
+def default_config_toml() -> str: ...
+def normalize_config(overrides: dict[str, Any]) -> str: ...
+def load_config_file(path: str) -> str: ...
+def observation_layout(task: str) -> list[tuple[str, int, int, str]]: ...
+def reward_terms(task: str) -> list[str]: ...
+def bench_batch(
+    config_toml: str, num_envs: int, num_steps: int, num_threads: int | None = None
+) -> float: ...
+
+@final
+class NativeEnv:
+    def __new__(cls, config_toml: str) -> NativeEnv: ...
+    @property
+    def config_toml(self) -> str: ...
+    @property
+    def observation_dim(self) -> int: ...
+    @property
+    def reward_terms(self) -> list[str]: ...
+    @property
+    def elapsed_steps(self) -> int: ...
+    @property
+    def command(self) -> list[float]: ...
+    def reset(
+        self, seed: int | None = None
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]: ...
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float32],
+        float,
+        bool,
+        bool,
+        bool,
+        NDArray[np.float32],
+        NDArray[np.float64],
+    ]: ...
+    def ground_truth(self) -> dict[str, Any] | None: ...
+
+@final
+class NativeVecEnv:
+    def __new__(
+        cls,
+        config_toml: str,
+        num_envs: int,
+        autoreset_mode: str = "next-step",
+        num_threads: int | None = None,
+    ) -> NativeVecEnv: ...
+    @property
+    def config_toml(self) -> str: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def observation_dim(self) -> int: ...
+    @property
+    def reward_terms(self) -> list[str]: ...
+    @property
+    def num_threads(self) -> int: ...
+    def reset(
+        self,
+        seed: int | None = None,
+        seeds: list[int] | None = None,
+        mask: NDArray[np.bool_] | None = None,
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]: ...
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float32],
+        NDArray[np.float32],
+        NDArray[np.bool_],
+        NDArray[np.bool_],
+        NDArray[np.bool_],
+        NDArray[np.float32],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.float32] | None,
+        NDArray[np.float64] | None,
+    ]: ...
+    def set_num_threads(self, num_threads: int) -> None: ...

@@ -1,0 +1,157 @@
+"""Building an env config from keyword arguments, a TOML file, or both.
+
+Every field of the core's ``EnvConfig`` is a keyword argument, named by its path with
+underscores: ``[sim] physics_dt_secs`` is ``sim_physics_dt_secs``, ``[robot.platform]
+mass_kg`` is ``robot_platform_mass_kg``, ``[task.weights] alive`` is ``task_weights_alive``.
+Whole sections can also be given as dicts (``task={"max_episode_steps": 500}``), and the
+presets as ``robot_mass_preset="semi-simple"`` and ``motor_preset="thesis-prototype"``.
+Precedence, lowest first: defaults, presets, the ``config`` file (or TOML string, or dict),
+section dicts, single-field keywords. The core validates the result; a bad value raises
+:class:`~tripod_gym.errors.ConfigError` naming the field and its allowed range.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from functools import lru_cache
+from typing import Any, Mapping
+
+from . import _native
+from .errors import ConfigError
+
+__all__ = ["build_config", "default_config", "field_names", "leaf_paths", "SECTIONS"]
+
+#: Top-level sections of the config (each is also a keyword taking a dict).
+SECTIONS = (
+    "robot",
+    "motor",
+    "contact",
+    "sim",
+    "sensors",
+    "task",
+    "randomization",
+)
+
+
+@lru_cache(maxsize=1)
+def default_config() -> dict[str, Any]:
+    """The default config as a nested dict (a fresh parse each call would be mutable)."""
+    return tomllib.loads(_native.default_config_toml())
+
+
+def leaf_paths(table: Mapping[str, Any] | None = None) -> list[tuple[str, ...]]:
+    """Paths of every leaf of the (default) config tree."""
+    table = default_config() if table is None else table
+    out: list[tuple[str, ...]] = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out.extend((key, *p) for p in leaf_paths(value))
+        else:
+            out.append((key,))
+    return out
+
+
+def field_names() -> list[str]:
+    """Every single-field keyword the config accepts (optional fields absent from the
+    defaults, like ``task_target_height_m`` or ``task_lift_leg``, are accepted too)."""
+    return ["_".join(p) for p in leaf_paths()] + ["robot_mass_preset", "motor_preset"]
+
+
+def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
+            _deep_merge(base[key], value)
+        elif isinstance(value, Mapping):
+            base[key] = _deep_merge({}, value)
+        else:
+            base[key] = value
+    return base
+
+
+def _place(flat_name: str, value: Any, into: dict[str, Any]) -> None:
+    """Puts `value` at the path that `flat_name` denotes, walking the default tree so that
+    names with underscores resolve unambiguously (longest matching sub-table first)."""
+    table: Mapping[str, Any] = default_config()
+    target = into
+    rest = flat_name
+    while True:
+        if rest in table and not isinstance(table[rest], dict):
+            target[rest] = value  # an existing leaf wins over a sub-table prefix
+            return
+        subtables = sorted(
+            (k for k, v in table.items() if isinstance(v, dict)), key=len, reverse=True
+        )
+        for key in subtables:
+            if rest.startswith(key + "_"):
+                table = table[key]
+                target = target.setdefault(key, {})
+                rest = rest[len(key) + 1 :]
+                break
+        else:
+            target[rest] = value
+            return
+
+
+def _load(config: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, Any]:
+    if isinstance(config, Mapping):
+        return _deep_merge({}, config)
+    text = os.fspath(config)
+    if "\n" in text or "=" in text:
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"could not parse config TOML: {e}") from e
+    # A file path: the core reads it, so errors name the file.
+    return tomllib.loads(_native.load_config_file(text))
+
+
+def build_config(
+    task: str | Mapping[str, Any] | None = None,
+    config: str | os.PathLike[str] | Mapping[str, Any] | None = None,
+    **kwargs: Any,
+) -> str:
+    """Returns the canonical TOML of the config made from `config` and the keywords.
+
+    `task` (``stand``, ``walk``, ``lift-leg``) sets ``task.kind`` unless a keyword does; a dict
+    there is the ``[task]`` section instead.
+    Unknown keywords raise :class:`ConfigError` listing the nearest valid names.
+    """
+    merged: dict[str, Any] = {}
+    if isinstance(task, Mapping):
+        # `task={...}` is the [task] section (the keyword doubles as the task's name).
+        kwargs = {"task": task, **kwargs}
+        task = None
+    if task is not None:
+        merged["task"] = {"kind": task}
+    if config is not None:
+        _deep_merge(merged, _load(config))
+    sections = {k: kwargs.pop(k) for k in list(kwargs) if k in SECTIONS or k == "action_bounds"}
+    for key, value in sections.items():
+        if key == "action_bounds":
+            merged[key] = value
+        elif not isinstance(value, Mapping):
+            raise ConfigError(
+                f"`{key}` must be a dict of fields of the [{key}] section, got {type(value).__name__}",
+                field=key,
+            )
+        else:
+            _deep_merge(merged.setdefault(key, {}), value)
+    for name, value in kwargs.items():
+        section = next((s for s in SECTIONS if name.startswith(s + "_")), None)
+        if section is None:
+            import difflib
+
+            close = difflib.get_close_matches(name, field_names(), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise ConfigError(
+                f"unknown keyword argument `{name}`: config keywords are <section>_<field> "
+                f"with section one of {', '.join(SECTIONS)}{hint}",
+                field=name,
+            )
+        if value is None:
+            continue
+        if hasattr(value, "tolist"):  # numpy scalars and arrays
+            value = value.tolist()
+        _place(name, value, merged)
+    return _native.normalize_config(merged)

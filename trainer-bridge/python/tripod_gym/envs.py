@@ -1,0 +1,234 @@
+"""The single-env gymnasium API: :class:`TripodEnv` and its per-task classes."""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any, ClassVar, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _native
+from .config import build_config
+from .errors import ActionDtypeError, ActionShapeError, TripodError
+
+__all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
+
+NUM_JOINTS = len(_native.JOINT_NAMES)
+INFO_FIELDS: list[tuple[str, str]] = list(_native.INFO_FIELDS)
+
+
+def as_action(action: Any, shape: tuple[int, ...]) -> NDArray[np.float32]:
+    """Converts an action to a C-contiguous float32 array of `shape`, or raises
+    :class:`ActionDtypeError` / :class:`ActionShapeError`. Real dtypes (float64, ints) are
+    converted; anything else is refused rather than guessed at."""
+    arr = np.asarray(action)
+    if arr.dtype.kind not in "fiu":
+        raise ActionDtypeError(
+            f"action has dtype {arr.dtype}, expected a real number type (float32 is native)"
+        )
+    if arr.shape != shape:
+        raise ActionShapeError(f"action has shape {arr.shape}, expected {shape}")
+    return np.ascontiguousarray(arr, dtype=np.float32)
+
+
+def info_keys(reward_terms: list[str]) -> list[str]:
+    """The keys of every step's and reset's `info`, in order."""
+    return [f"reward_{t}" for t in reward_terms] + [n for n, _ in INFO_FIELDS] + ["physics_fault"]
+
+
+def _markdown_observation_table(task: str) -> str:
+    rows = ["| index | name | unit |", "|---|---|---|"]
+    for name, offset, size, unit in _native.observation_layout(task):
+        idx = f"{offset}" if size == 1 else f"{offset}-{offset + size - 1}"
+        rows.append(f"| {idx} | {name} | {unit} |")
+    return "\n".join(rows)
+
+
+class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    r"""The tripod: a ten-link, triradially symmetric three-legged robot (NTNU master thesis,
+    2019), simulated in rapier3d with DC motor models on every joint.
+
+    ## Description
+    A 3 kg platform disc carries three 3-DOF "insect" legs at 0, 120 and 240 degrees: hip
+    yaw (theta1), hip pitch (theta2) and knee (theta3), with the sign conventions of thesis
+    eq. 3.4 (positive pitch and knee point down), ending in passive spherical feet. The task
+    (``stand``, ``walk`` or ``lift-leg``) is chosen by the class or ``task`` argument.
+
+    ## Action space
+    ``Box(-1, 1, (9,), float32)``: one entry per joint, leg-major (``leg_a_hip_yaw``,
+    ``leg_a_hip_pitch``, ``leg_a_knee``, ``leg_b_...``; leg a at 0 deg, b at 120, c at 240). In the default position mode, entry
+    ``a_j`` commands the angle ``nominal_j + a_j * motor.position_action_scale_rad``
+    (default 0.5 rad), tracked by the motor's PD-to-voltage loop at physics rate; in voltage
+    mode it is ``a_j * supply_voltage_v``; in torque mode ``a_j * torque_limit_nm``. Actions
+    outside [-1, 1] raise ``ActionOutOfRangeError`` unless ``action_bounds="clip"``; NaN or
+    inf always raise ``NonFiniteActionError`` (nothing is simulated).
+
+    ## Observation space
+    ``Box(-inf, inf, (n,), float32)``, built only from what the real robot measures
+    (encoders, IMU, weight cells, foot contacts), the last action and the task command;
+    privileged state (true height, velocity) is in ``info`` only:
+
+    {observation_table}
+
+    ## Rewards
+    Each term is reported in ``info["reward_<term>"]``; summed in float32 in
+    the order below they give the reward exactly. ``h`` is the platform
+    height, ``n_z`` the world-z component of the platform normal, ``a``/``a'`` this and the
+    previous action, ``P_j`` motor j's electrical power, ``dt`` the physics step. The
+    terms are float32 and the reward is their float32 sum in this order:
+
+    | term | formula | default weight | tasks |
+    |---|---|---|---|
+    | alive | ``w_alive`` while not terminated | 1.0 | all |
+    | height | ``-w_height (h - h*)^2`` | 50 1/m^2 | stand, walk |
+    | upright | ``-w_upright (1 - n_z)`` | 1.0 | all |
+    | lin_vel_tracking | ``w_lin exp(-abs(v_xy - c_xy)^2 / sigma_v^2)``, heading frame | 2.0 | walk |
+    | yaw_rate_tracking | ``w_yaw exp(-(w_z - c_yaw)^2 / sigma_w^2)`` | 0.5 | walk |
+    | foot_clearance | ``w_clear min(z_foot - r_foot, h_lift) / h_lift`` (lifted foot) | 2.0 | lift-leg |
+    | support | ``w_support (support feet in contact) / 2`` | 0.5 | lift-leg |
+    | ctrl | ``-w_ctrl mean(a^2)`` | 0.02 | all |
+    | action_rate | ``-w_rate mean((a - a')^2)`` | 0.05 | all |
+    | energy | ``-w_energy sum_j max(P_j, 0) dt`` over the control step | 0.005 1/J | all |
+
+    This task's terms: {reward_terms}.
+
+    ## Starting state
+    The nominal pose (``robot.nominal_pose_rad``) plus uniform joint noise of
+    ``+-task.reset_joint_noise_rad`` (default 0.02 rad), platform level, the lowest foot on the
+    ground, at rest. With domain randomisation on, link masses, friction, restitution, motor
+    strength, latency, sensor noise and pushes are sampled per episode from the env's seed.
+
+    ## Episode end
+    - Termination: platform tilt above ``task.max_tilt_rad`` (default 0.7 rad), platform or
+      leg-link ground contact, or a physics fault (``info["physics_fault"]`` is True; the
+      world is rebuilt at the next reset, the process and other envs are unaffected).
+    - Truncation: ``task.max_episode_steps`` control steps (default 1000 = 20 s at 50 Hz);
+      the env truncates itself, so it is registered without a ``TimeLimit`` wrapper.
+
+    ## Info
+    Every ``step`` and ``reset`` returns the same keys: ``reward_<term>`` (float),
+    ``base_x``, ``base_y``, ``base_height`` (m), ``forward_velocity``, ``lateral_velocity``
+    (m/s, heading frame), ``yaw_rate`` (rad/s), ``tilt`` (rad), ``electrical_power`` (W),
+    and ``physics_fault`` (bool).
+
+    ## Arguments
+    ``gymnasium.make("tripod_gym/Walk-v0", **kwargs)`` passes keywords here:
+
+    - ``config``: a TOML file path, a TOML string or a nested dict, over the defaults;
+    - every config field as ``<section>_<field>`` (``sim_physics_dt_secs=0.001``,
+      ``robot_platform_mass_kg=2.5``, ``task_max_episode_steps=500``, presets
+      ``robot_mass_preset="semi-simple"`` and ``motor_preset="thesis-prototype"``), or whole
+      sections as dicts (``task={{...}}``); see :mod:`tripod_gym.config` and the field docs
+      in ``tripod_gym.default_config_toml()``;
+    - ``action_bounds``: ``"error"`` (default) or ``"clip"``;
+    - ``render_mode``: only ``None`` (rendering comes with the visualisation work).
+
+    Seeding: ``reset(seed=s)`` restarts the env's generator (ChaCha8) from ``s``; a later
+    ``reset()`` continues it. Same seed and actions give bit-identical rollouts.
+
+    ## Version history
+    - v0: initial release (tripod-gym 0.1).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 50}
+    #: Task of this class (``None``: taken from the ``task`` argument or the config).
+    task_kind: ClassVar[str | None] = None
+
+    def __init__(
+        self,
+        task: str | dict[str, Any] | None = None,
+        config: Any = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if render_mode is not None:
+            raise TripodError(f"render_mode {render_mode!r} is not supported (only None)")
+        self.render_mode = render_mode
+        self._init_args = {"task": task, "config": config, **kwargs}
+        if isinstance(task, dict) and self.task_kind:
+            task = {"kind": self.task_kind, **task}
+        toml_text = build_config(task or self.task_kind, config, **kwargs)
+        self._setup(toml_text)
+
+    def _setup(self, config_toml: str) -> None:
+        self._native = _native.NativeEnv(config_toml)
+        self.config_toml: str = self._native.config_toml
+        self.config: dict[str, Any] = tomllib.loads(self.config_toml)
+        self.task: str = self.config["task"]["kind"]
+        self.reward_terms: list[str] = list(self._native.reward_terms)
+        self._info_keys = info_keys(self.reward_terms)
+        dim = self._native.observation_dim
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
+        self.metadata = {**type(self).metadata, "render_fps": round(
+            1.0 / (self.config["sim"]["physics_dt_secs"] * self.config["sim"]["control_decimation"])
+        )}
+        self._seeded = False
+
+    def _info(self, terms: Any, diag: Any, fault: bool) -> dict[str, Any]:
+        values = [float(v) for v in terms] + [float(v) for v in diag] + [bool(fault)]
+        return dict(zip(self._info_keys, values))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        if options:
+            raise TripodError(f"unknown reset options {sorted(options)}: none are supported")
+        native_seed = seed
+        if seed is None and not self._seeded:
+            # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
+            native_seed = int(self.np_random.integers(0, 2**63 - 1))
+        self._seeded = True
+        obs, diag = self._native.reset(native_seed)
+        return obs, self._info([0.0] * len(self.reward_terms), diag, False)
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        act = as_action(action, (NUM_JOINTS,))
+        obs, reward, terminated, truncated, fault, terms, diag = self._native.step(act)
+        return obs, float(reward), terminated, truncated, self._info(terms, diag, fault)
+
+    def ground_truth(self) -> dict[str, Any] | None:
+        """The simulated state (platform pose, joint angles and velocities), or None after a
+        physics fault. Privileged: for logging and tests, not for policies."""
+        return self._native.ground_truth()
+
+    @property
+    def command(self) -> tuple[float, float, float]:
+        """This episode's walk command: forward (m/s), lateral (m/s), yaw rate (rad/s)."""
+        c = self._native.command
+        return (c[0], c[1], c[2])
+
+    # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not; call
+    # reset() after unpickling.
+    def __getstate__(self) -> dict[str, Any]:
+        return {"config_toml": self.config_toml, "init_args": self._init_args}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.render_mode = None
+        self._init_args = state["init_args"]
+        self._np_random = None
+        self._np_random_seed = None
+        self._setup(state["config_toml"])
+
+
+def _task_class(name: str, task: str, doc_title: str) -> type[TripodEnv]:
+    doc = (TripodEnv.__doc__ or "").replace(
+        "{observation_table}", _markdown_observation_table(task).replace("\n", "\n    ")
+    ).replace("{reward_terms}", ", ".join(_native.reward_terms(task))).replace("{{", "{").replace("}}", "}")
+    cls = type(name, (TripodEnv,), {"task_kind": task, "__doc__": f"{doc_title}\n\n    " + doc})
+    cls.__module__ = __name__
+    return cls
+
+
+StandEnv = _task_class("StandEnv", "stand", "Stand-v0: hold the standing height, level.")
+WalkEnv = _task_class(
+    "WalkEnv", "walk", "Walk-v0: track a commanded planar velocity and yaw rate."
+)
+LiftLegEnv = _task_class(
+    "LiftLegEnv", "lift-leg", "LiftLeg-v0: lift one foot, balance on the other two."
+)

@@ -1,0 +1,82 @@
+"""Exceptions raised by tripod_gym.
+
+Every error derives from :class:`TripodError`. Errors about a bad value also derive from
+:class:`ValueError` (the Python convention), so ``except ValueError`` keeps working. The native
+module raises these classes with the Rust error's structured fields as attributes (for
+example ``ConfigError.field`` or ``NonFiniteActionError.joint``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "TripodError",
+    "ConfigError",
+    "ActionError",
+    "ActionShapeError",
+    "ActionDtypeError",
+    "NonFiniteActionError",
+    "ActionOutOfRangeError",
+    "ShapeError",
+    "ResetNeeded",
+    "TripodIOError",
+    "InternalError",
+]
+
+
+class TripodError(Exception):
+    """Base class of every tripod_gym error. Keyword arguments become attributes."""
+
+    def __init__(self, message: str = "", **fields: Any) -> None:
+        super().__init__(message)
+        self.message = message
+        for key, value in fields.items():
+            setattr(self, key, value)
+
+
+class ConfigError(TripodError, ValueError):
+    """An invalid configuration: ``field`` (dotted path), ``value`` and ``reason`` (the
+    allowed range) name the problem when it is a single field."""
+
+    field: str | None = None
+    value: str | None = None
+    reason: str | None = None
+
+
+class ActionError(TripodError, ValueError):
+    """An action the env cannot take; nothing was simulated."""
+
+    env_index: int | None = None
+
+
+class ActionShapeError(ActionError):
+    """The action array has the wrong shape."""
+
+
+class ActionDtypeError(ActionError, TypeError):
+    """The action array is not numeric (float32 is native; other real dtypes are converted)."""
+
+
+class NonFiniteActionError(ActionError):
+    """An action entry is NaN or infinite: ``env_index``, ``entry``, ``joint``, ``value``."""
+
+
+class ActionOutOfRangeError(ActionError):
+    """An action entry is outside [-1, 1] and ``action_bounds = "error"`` (the default)."""
+
+
+class ShapeError(TripodError, ValueError):
+    """A seed list, reset mask or other argument has the wrong length or shape."""
+
+
+class ResetNeeded(TripodError, RuntimeError):
+    """``step`` on an env with no running episode (before reset, or autoreset disabled)."""
+
+
+class TripodIOError(TripodError, OSError):
+    """A file could not be read or written: ``path``."""
+
+
+class InternalError(TripodError, RuntimeError):
+    """A bug inside tripod_gym (a Rust panic caught at the boundary). Please report it."""

@@ -1,0 +1,118 @@
+"""``python -m tripod_gym evaluate RUN``: mean return, forward speed and falls per episode of
+a trained policy, on fresh seeds, with the run's config and normalisation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456,
+             deterministic: bool = True, threads: int | None = None,
+             record: Path | None = None) -> dict[str, Any]:
+    """Runs `episodes` full episodes and returns the statistics (also written to
+    ``RUN/evaluation.json``). With `record`, the rollouts are saved there as ``.npz``."""
+    import yaml
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .sb3 import TripodVecEnv
+
+    hp = yaml.safe_load((run / "hyperparams.yml").read_text())
+    cls = {"ppo": PPO, "sac": SAC}[hp["algo"]]
+    model = cls.load(run / "model.zip", device="cpu")
+    config_toml = (run / "config.toml").read_text()
+    n_envs = max(1, min(n_envs, episodes))
+    raw = TripodVecEnv(n_envs, config=config_toml, num_threads=threads, full_info=True)
+    env: Any = raw
+    if (run / "vecnormalize.pkl").exists():
+        env = VecNormalize.load(str(run / "vecnormalize.pkl"), raw)
+        env.training = False
+        env.norm_reward = False
+    env.seed(seed)
+    obs = env.reset()
+    returns: list[float] = []
+    lengths: list[int] = []
+    falls: list[int] = []
+    speeds: list[float] = []
+    faults = 0
+    ep_ret = np.zeros(n_envs)
+    ep_len = np.zeros(n_envs, int)
+    ep_speed = np.zeros(n_envs)
+    started = n_envs
+    active = np.ones(n_envs, bool)
+    rec: dict[str, list[Any]] = {"obs": [], "actions": [], "rewards": [], "dones": []}
+    while active.any():
+        action, _ = model.predict(obs, deterministic=deterministic)
+        if record is not None:
+            rec["obs"].append(raw_obs(env, obs))
+            rec["actions"].append(action.astype(np.float32))
+        obs, rewards, dones, infos = env.step(action)
+        if record is not None:
+            rec["rewards"].append(rewards)
+            rec["dones"].append(dones)
+        for i in range(n_envs):
+            if not active[i]:
+                continue
+            ep_ret[i] += rewards[i]
+            ep_len[i] += 1
+            info = infos[i]
+            ep_speed[i] += info["forward_velocity"]
+            if dones[i]:
+                returns.append(float(ep_ret[i]))
+                lengths.append(int(ep_len[i]))
+                speeds.append(float(ep_speed[i] / ep_len[i]))
+                falls.append(int(not info["TimeLimit.truncated"]))
+                faults += int(info["physics_fault"])
+                ep_ret[i] = ep_len[i] = ep_speed[i] = 0
+                if started < episodes:
+                    started += 1
+                else:
+                    active[i] = False
+    stats = {
+        "episodes": len(returns),
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "mean_length": float(np.mean(lengths)),
+        "mean_forward_velocity_m_per_s": float(np.mean(speeds)),
+        "falls_per_episode": float(np.mean(falls)),
+        "physics_faults": faults,
+        "deterministic": deterministic,
+    }
+    (run / "evaluation.json").write_text(json.dumps(stats, indent=2))
+    if record is not None:
+        np.savez_compressed(record, **{k: np.asarray(v) for k, v in rec.items()})
+    return stats
+
+
+def raw_obs(env: Any, obs: np.ndarray) -> np.ndarray:
+    """The un-normalised observation (what the robot measured)."""
+    get = getattr(env, "get_original_obs", None)
+    return (get() if get is not None else obs).astype(np.float32)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m tripod_gym evaluate", description=__doc__)
+    p.add_argument("run", type=Path, help="run folder written by `python -m tripod_gym train`")
+    p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--n-envs", type=int, default=8)
+    p.add_argument("--seed", type=int, default=123_456)
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--record", type=Path, default=None, help="save the rollouts to this .npz")
+    a = p.parse_args(argv)
+    s = evaluate(a.run, a.episodes, a.n_envs, a.seed, not a.stochastic, a.threads, a.record)
+    print(f"{s['episodes']} episodes ({'deterministic' if s['deterministic'] else 'stochastic'})")
+    print(f"  mean return:       {s['mean_return']:.2f} +- {s['std_return']:.2f}")
+    print(f"  mean length:       {s['mean_length']:.1f} steps")
+    print(f"  forward velocity:  {s['mean_forward_velocity_m_per_s']:.3f} m/s")
+    print(f"  falls per episode: {s['falls_per_episode']:.2f}")
+    print(f"  physics faults:    {s['physics_faults']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+# PPO hyperparameters per env id, in rl-zoo3's format (usable with
+# `python -m rl_zoo3.train --algo ppo --env tripod_gym/Walk-v0 --gym-packages tripod_gym
+#  --conf-file <this file>`) and read by `python -m tripod_gym train --algo ppo`.
+# n_timesteps is the default budget; `train --timesteps` overrides it. Chosen for 2 CPU
+# cores: 16 envs x 128 steps per rollout (2048 transitions), small nets.
+tripod_gym/Stand-v0:
+  n_envs: 16
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-3
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+
+tripod_gym/Walk-v0:
+  n_envs: 16
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+
+tripod_gym/LiftLeg-v0:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"

@@ -1,0 +1,250 @@
+"""``python -m tripod_gym train``: train a gait with stable-baselines3 on the native batch.
+
+Hyperparameters come from ``tripod_gym/hyperparams/<algo>.yml`` (rl-zoo3's format, one entry
+per env id); command-line flags override the budget, env count and seed. Everything a run
+produces lands in one folder:
+
+- ``config.toml`` (the full env config) and ``hyperparams.yml`` (what was used);
+- ``tensorboard/`` (SB3 logs), ``monitor.csv`` (every training episode);
+- ``checkpoints/`` (periodic), ``eval/evaluations.npz`` and ``best_model.zip`` (periodic
+  deterministic evaluation on separate envs with synced normalisation);
+- ``model.zip`` (final policy), ``vecnormalize.pkl`` (observation normalisation),
+  ``policy.npz`` (the actor's weights and normalisation as plain arrays, framework-free),
+  ``learning_curve.png`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import ENV_IDS
+from .config import build_config
+
+ALGOS = ("ppo", "sac")
+TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
+
+
+def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
+    """The hyperparameter entry of `env_id` in the packaged ``<algo>.yml``."""
+    import yaml
+
+    text = resources.files("tripod_gym").joinpath("hyperparams", f"{algo}.yml").read_text()
+    table = yaml.safe_load(text)
+    if env_id not in table:
+        raise KeyError(f"no {algo} hyperparameters for {env_id} (have {sorted(table)})")
+    return dict(table[env_id])
+
+
+def _eval_kwargs(text: Any) -> Any:
+    """rl-zoo3 stores policy_kwargs and normalize as Python expressions."""
+    if not isinstance(text, str):
+        return text
+    import torch.nn as nn
+
+    return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
+
+
+def export_policy_npz(model: Any, vecnorm: Any, path: Path) -> None:
+    """Writes the deterministic actor as plain arrays: ``layer{k}_weight``/``_bias`` of the
+    MLP (tanh/ReLU named in ``activation``), the observation normalisation (``obs_mean``,
+    ``obs_var``, ``obs_clip``, ``obs_epsilon``) and the action bounds, so the policy can run
+    without torch (Rust inference on the robot reads this file)."""
+    import torch
+
+    arrays: dict[str, np.ndarray] = {}
+    policy = model.policy
+    layers: list[torch.nn.Linear] = []
+    if hasattr(policy, "mlp_extractor"):  # PPO
+        layers = [m for m in policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+        layers.append(policy.action_net)
+        act = type(policy.activation_fn()).__name__
+        squash = False
+    else:  # SAC
+        layers = [m for m in policy.actor.latent_pi if isinstance(m, torch.nn.Linear)]
+        layers.append(policy.actor.mu)
+        act = "ReLU"
+        squash = True
+    for k, layer in enumerate(layers):
+        arrays[f"layer{k}_weight"] = layer.weight.detach().cpu().numpy().astype(np.float32)
+        arrays[f"layer{k}_bias"] = layer.bias.detach().cpu().numpy().astype(np.float32)
+    arrays["num_layers"] = np.array(len(layers))
+    arrays["activation"] = np.array(act)
+    arrays["tanh_squash"] = np.array(squash)
+    if vecnorm is not None:
+        arrays["obs_mean"] = vecnorm.obs_rms.mean.astype(np.float32)
+        arrays["obs_var"] = vecnorm.obs_rms.var.astype(np.float32)
+        arrays["obs_clip"] = np.array(vecnorm.clip_obs, dtype=np.float32)
+        arrays["obs_epsilon"] = np.array(vecnorm.epsilon, dtype=np.float32)
+    arrays["action_low"] = np.full(9, -1.0, np.float32)
+    arrays["action_high"] = np.full(9, 1.0, np.float32)
+    np.savez(path, **arrays)
+
+
+def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Episode returns and lengths from an SB3 monitor file (one JSON header line, then CSV
+    with columns r, l, t)."""
+    import csv
+
+    if not path.exists():
+        return np.zeros(0), np.zeros(0, int)
+    with path.open() as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    return (np.array([float(r["r"]) for r in rows]), np.array([int(r["l"]) for r in rows]))
+
+
+def plot_learning_curve(run: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ret, lengths = read_monitor(run / "monitor.csv")
+    if len(ret):
+        steps = np.cumsum(lengths)
+        window = max(1, min(50, len(ret) // 10))
+        smooth = np.convolve(ret, np.ones(window) / window, mode="valid")
+        ax.plot(steps, ret, ".", alpha=0.2, label="training episodes")
+        ax.plot(steps[window - 1 :], smooth, label=f"training, mean of {window}")
+    ev = run / "eval" / "evaluations.npz"
+    if ev.exists():
+        data = np.load(ev)
+        mean = data["results"].mean(axis=1)
+        std = data["results"].std(axis=1)
+        ax.errorbar(data["timesteps"], mean, yerr=std, fmt="o-", label="evaluation (deterministic)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    out = run / "learning_curve.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def train(args: argparse.Namespace) -> Path:
+    import torch
+    import yaml
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from .sb3 import TripodVecEnv
+
+    env_id = TASK_IDS[args.task]
+    hp = load_hyperparams(args.algo, env_id)
+    n_envs = int(args.n_envs or hp.pop("n_envs", 8))
+    hp.pop("n_envs", None)
+    budget = int(args.timesteps or hp.pop("n_timesteps"))
+    hp.pop("n_timesteps", None)
+    normalize = _eval_kwargs(hp.pop("normalize", False))
+    norm_kwargs = normalize if isinstance(normalize, dict) else ({} if normalize else None)
+    policy = hp.pop("policy", "MlpPolicy")
+    if "policy_kwargs" in hp:
+        hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"])
+
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run = Path(args.out) / f"{args.task}-{args.algo}-{stamp}" if args.run_dir is None else Path(args.run_dir)
+    run.mkdir(parents=True, exist_ok=True)
+    overrides = dict(kv.split("=", 1) for kv in args.set or [])
+    parsed = {k: yaml.safe_load(v) for k, v in overrides.items()}
+    config_toml = build_config(args.task, args.config, **parsed)
+    (run / "config.toml").write_text(config_toml)
+    used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,
+            "seed": args.seed, "policy": policy, "normalize": normalize,
+            **{k: (repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
+    (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
+
+    torch.set_num_threads(max(1, args.torch_threads))
+    train_env = VecMonitor(
+        TripodVecEnv(n_envs, config=config_toml, num_threads=args.threads),
+        filename=str(run / "monitor.csv"),
+    )
+    eval_env = VecMonitor(TripodVecEnv(max(1, min(n_envs, args.eval_episodes)), config=config_toml,
+                                       num_threads=args.threads))
+    if norm_kwargs is not None:
+        train_env = VecNormalize(train_env, gamma=hp.get("gamma", 0.99), **norm_kwargs)
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False,
+                                **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
+    train_env.seed(args.seed)
+    eval_env.seed(args.seed + 10_000)
+
+    cls = {"ppo": PPO, "sac": SAC}[args.algo]
+    model = cls(policy, train_env, seed=args.seed, device="cpu", verbose=0,
+                tensorboard_log=str(run / "tensorboard"), **hp)
+    eval_every = max(1, args.eval_every // n_envs)
+    callbacks = [
+        EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
+                     log_path=str(run / "eval"), best_model_save_path=str(run), verbose=0),
+        CheckpointCallback(save_freq=max(1, args.checkpoint_every // n_envs),
+                           save_path=str(run / "checkpoints"), name_prefix="model",
+                           save_vecnormalize=True),
+    ]
+    print(f"training {args.algo.upper()} on {env_id}: {budget:,} steps, {n_envs} envs -> {run}",
+          flush=True)
+    start = time.time()
+    model.learn(budget, callback=callbacks, progress_bar=not args.no_progress)
+    wall = time.time() - start
+    model.save(run / "model.zip")
+    vecnorm = train_env if isinstance(train_env, VecNormalize) else None
+    if vecnorm is not None:
+        vecnorm.save(str(run / "vecnormalize.pkl"))
+    export_policy_npz(model, vecnorm, run / "policy.npz")
+    curve = plot_learning_curve(run, f"{args.algo.upper()} on {env_id}")
+    summary: dict[str, Any] = {"env_id": env_id, "algo": args.algo, "timesteps": budget,
+                               "wall_secs": round(wall, 1),
+                               "env_steps_per_sec": round(budget / wall, 1)}
+    ev = run / "eval" / "evaluations.npz"
+    if ev.exists():
+        data = np.load(ev)
+        summary["eval_timesteps"] = data["timesteps"].tolist()
+        summary["eval_mean_return"] = data["results"].mean(axis=1).round(3).tolist()
+    (run / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"done in {wall:.0f} s ({budget / wall:,.0f} env steps/s)")
+    print(f"  policy:        {run / 'model.zip'} (+ vecnormalize.pkl, policy.npz)")
+    print(f"  learning curve: {curve}")
+    print(f"  tensorboard:   tensorboard --logdir {run / 'tensorboard'}")
+    print(f"  evaluate:      python -m tripod_gym evaluate {run}")
+    return run
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", choices=sorted(TASK_IDS), default="stand")
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--timesteps", type=float, default=None,
+                   help="training budget in env steps (default: the hyperparameter file's)")
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None, help="env config TOML file")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="config keyword, e.g. --set task_max_episode_steps=500 (repeatable)")
+    p.add_argument("--out", default="runs", help="parent folder of run folders")
+    p.add_argument("--run-dir", default=None, help="exact run folder (default: out/<task>-<algo>-<time>)")
+    p.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=4)
+    p.add_argument("--checkpoint-every", type=int, default=100_000)
+    p.add_argument("--threads", type=int, default=None, help="simulation threads (default: all cores)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch threads (default 1: on few cores the simulation needs the rest)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m tripod_gym train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    train(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    main()

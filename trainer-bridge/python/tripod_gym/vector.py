@@ -1,0 +1,221 @@
+"""The batched gymnasium API: :class:`TripodVectorEnv`, all envs stepped in one Rust call."""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from . import _native
+from .config import build_config
+from .envs import NUM_JOINTS, as_action, info_keys
+from .errors import ConfigError, ShapeError, TripodError
+
+__all__ = ["TripodVectorEnv"]
+
+_MODES = {
+    AutoresetMode.NEXT_STEP: "next-step",
+    AutoresetMode.SAME_STEP: "same-step",
+    AutoresetMode.DISABLED: "disabled",
+}
+
+
+class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+    """`num_envs` tripods stepped in parallel by the Rust core (rayon), with the GIL released.
+
+    Equivalent, step for step, to ``gymnasium.vector.SyncVectorEnv`` over
+    :class:`tripod_gym.TripodEnv` with the same seeds (a test checks it), at a fraction of the
+    cost: no per-env Python work in ``step``. ``reset(seed=s)`` gives env ``i`` seed
+    ``s + i``; a list gives one seed per env.
+
+    Autoreset (``autoreset_mode``, declared in ``metadata["autoreset_mode"]``):
+
+    - ``NEXT_STEP`` (default): the step after an episode end resets that env, ignores its
+      action and returns its reset observation with reward 0;
+    - ``SAME_STEP``: the env is reset inside the ending step; ``info["final_obs"]`` (object
+      array) and ``info["final_info"]`` hold the terminal observation and info, with the
+      masks ``info["_final_obs"]`` and ``info["_final_info"]``;
+    - ``DISABLED``: reset ended envs with ``reset(options={"reset_mask": mask})``.
+
+    Every info key of the single env is present as an array with its ``_<key>`` mask.
+    Keywords: ``num_envs``, ``autoreset_mode`` (enum or its name), ``num_threads`` (default:
+    all cores; results do not depend on it), and every config keyword of
+    :class:`tripod_gym.TripodEnv`.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str | None = None,
+        config: Any = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        num_threads: int | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if render_mode is not None:
+            raise TripodError(f"render_mode {render_mode!r} is not supported (only None)")
+        if isinstance(autoreset_mode, str):
+            wanted = autoreset_mode.lower().replace("-", "").replace("_", "")
+            match = [m for m in AutoresetMode if m.value.lower() == wanted]
+            if not match:
+                raise ConfigError(
+                    f"unknown autoreset_mode {autoreset_mode!r}: NextStep, SameStep or Disabled",
+                    field="autoreset_mode",
+                )
+            autoreset_mode = match[0]
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ShapeError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self._init_args = dict(
+            num_envs=int(num_envs), task=task, config=config, autoreset_mode=autoreset_mode,
+            num_threads=num_threads, **kwargs,
+        )
+        self.autoreset_mode = autoreset_mode
+        self.render_mode = render_mode
+        self._setup(build_config(task, config, **kwargs), int(num_envs), num_threads)
+
+    def _setup(self, config_toml: str, num_envs: int, num_threads: int | None) -> None:
+        self._native = _native.NativeVecEnv(
+            config_toml, num_envs, _MODES[self.autoreset_mode], num_threads
+        )
+        self.num_envs = num_envs
+        self.config_toml: str = self._native.config_toml
+        self.config: dict[str, Any] = tomllib.loads(self.config_toml)
+        self.task: str = self.config["task"]["kind"]
+        self.reward_terms: list[str] = list(self._native.reward_terms)
+        self._keys = info_keys(self.reward_terms)
+        dim = self._native.observation_dim
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        sim = self.config["sim"]
+        self.metadata = {
+            "autoreset_mode": self.autoreset_mode,
+            "render_modes": [],
+            "render_fps": round(1.0 / (sim["physics_dt_secs"] * sim["control_decimation"])),
+        }
+
+    @property
+    def num_threads(self) -> int:
+        """Worker threads of the Rust batch."""
+        return int(self._native.num_threads)
+
+    def _infos(
+        self, terms: NDArray[np.float32], diag: NDArray[np.float64], fault: NDArray[np.bool_],
+        mask: NDArray[np.bool_],
+    ) -> dict[str, Any]:
+        """Per-key arrays exactly as SyncVectorEnv's `_add_info` builds them from the single
+        env's infos (float64 for floats, bool for flags, 0 where masked out)."""
+        columns: list[NDArray[Any]] = [terms.astype(np.float64)[:, k] for k in range(terms.shape[1])]
+        columns += [diag[:, k] for k in range(diag.shape[1])]
+        columns.append(fault.copy())
+        out: dict[str, Any] = {}
+        full = bool(mask.all())
+        for key, col in zip(self._keys, columns):
+            if not full:
+                col = np.where(mask, col, np.zeros((), col.dtype))
+            out[key] = np.ascontiguousarray(col)
+            out[f"_{key}"] = mask.copy()
+        return out
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise TripodError(f"unknown reset options {sorted(options)}: only reset_mask")
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+                raise ShapeError("options['reset_mask'] must be a numpy bool array")
+            if mask.shape != (self.num_envs,):
+                raise ShapeError(
+                    f"options['reset_mask'] has shape {mask.shape}, expected ({self.num_envs},)"
+                )
+            if not mask.any():
+                raise ShapeError("options['reset_mask'] must have at least one True entry")
+        base: int | None = None
+        seeds: list[int] | None = None
+        if isinstance(seed, (int, np.integer)):
+            base = int(seed)
+        elif seed is not None:
+            seed_list = list(seed)
+            if len(seed_list) != self.num_envs:
+                raise ShapeError(
+                    f"got {len(seed_list)} seeds for {self.num_envs} envs"
+                )
+            if any(s is None for s in seed_list):
+                # Entries of None draw fresh entropy, as a single env's reset(seed=None) does
+                # when it was never seeded.
+                rng = np.random.default_rng()
+                seed_list = [int(rng.integers(0, 2**63 - 1)) if s is None else int(s) for s in seed_list]
+            seeds = [int(s) for s in seed_list]  # type: ignore[arg-type]
+        elif not getattr(self, "_seeded", False):
+            seeds = [int(s) for s in np.random.default_rng().integers(0, 2**63 - 1, self.num_envs)]
+        self._seeded = True
+        obs, diag = self._native.reset(base, seeds, mask)
+        n = self.num_envs
+        m = np.ones(n, np.bool_) if mask is None else mask.copy()
+        infos = self._infos(
+            np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_), m
+        )
+        return obs, infos
+
+    def step(
+        self, actions: Any
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        acts = as_action(actions, (self.num_envs, NUM_JOINTS))
+        (obs, rewards, terminated, truncated, fault, terms, diag, has_final, final_obs,
+         final_diag) = self._native.step(acts)
+        n = self.num_envs
+        everyone = np.ones(n, np.bool_)
+        if final_obs is None:
+            infos = self._infos(terms, diag, fault, everyone)
+        else:
+            # The ended envs' top-level info is their reset info (terms 0, no fault), as in
+            # SyncVectorEnv; their terminal step's info goes to final_info.
+            live = ~has_final
+            top_terms = np.where(live[:, None], terms, np.float32(0))
+            infos = self._infos(top_terms, diag, fault & live, everyone)
+            final_objs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(has_final):
+                final_objs[i] = final_obs[i].copy()
+            assert final_diag is not None
+            infos["final_obs"] = final_objs
+            infos["_final_obs"] = has_final.copy()
+            infos["final_info"] = self._infos(terms, final_diag, fault, has_final)
+            infos["_final_info"] = has_final.copy()
+        return obs, rewards.astype(np.float64), terminated, truncated, infos
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"init_args": self._init_args, "config_toml": self.config_toml}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        args = state["init_args"]
+        self._init_args = args
+        self.autoreset_mode = args["autoreset_mode"]
+        self.render_mode = None
+        self._setup(state["config_toml"], args["num_envs"], args["num_threads"])
+
+
+def make_stand(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
+    """Vector entry point of ``tripod_gym/Stand-v0``."""
+    return TripodVectorEnv(num_envs=num_envs, task="stand", **kwargs)
+
+
+def make_walk(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
+    """Vector entry point of ``tripod_gym/Walk-v0``."""
+    return TripodVectorEnv(num_envs=num_envs, task="walk", **kwargs)
+
+
+def make_lift_leg(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
+    """Vector entry point of ``tripod_gym/LiftLeg-v0``."""
+    return TripodVectorEnv(num_envs=num_envs, task="lift-leg", **kwargs)

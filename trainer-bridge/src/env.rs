@@ -1,0 +1,169 @@
+//! `NativeEnv`: one [`TripodEnv`]; `tripod_gym.TripodEnv` (a `gymnasium.Env`) wraps it.
+
+use std::sync::Mutex;
+
+use numpy::{PyArray1, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use tripod_env::TripodEnv;
+
+use crate::config::parse;
+use crate::error::{guard, raise, to_py};
+
+/// One simulated tripod. Built from canonical TOML (see `normalize_config`).
+#[pyclass(module = "tripod_gym._native", name = "NativeEnv")]
+pub struct NativeEnv {
+    inner: Mutex<TripodEnv>,
+    config_toml: String,
+    obs_dim: usize,
+    reward_terms: Vec<&'static str>,
+}
+
+/// `(observation, info)`.
+type ResetResult<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f64>>);
+
+/// `(observation, reward, terminated, truncated, physics_fault, reward_terms, info)`.
+type StepResult<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    f32,
+    bool,
+    bool,
+    bool,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+impl NativeEnv {
+    fn lock(&self) -> std::sync::MutexGuard<'_, TripodEnv> {
+        // A panic is caught before it can poison anything we rely on; recover the guard.
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+#[pymethods]
+impl NativeEnv {
+    #[new]
+    fn new(py: Python<'_>, config_toml: &str) -> PyResult<Self> {
+        guard(py, || {
+            let cfg = parse(py, config_toml)?;
+            let config_toml = cfg.to_toml_string();
+            let env = TripodEnv::new(cfg).map_err(|e| to_py(py, e))?;
+            Ok(Self {
+                obs_dim: env.observation_dim(),
+                reward_terms: env.reward_terms().to_vec(),
+                inner: Mutex::new(env),
+                config_toml,
+            })
+        })
+    }
+
+    /// The canonical config TOML.
+    #[getter]
+    fn config_toml(&self) -> &str {
+        &self.config_toml
+    }
+
+    /// Observation length.
+    #[getter]
+    fn observation_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Reward term names.
+    #[getter]
+    fn reward_terms(&self) -> Vec<&'static str> {
+        self.reward_terms.clone()
+    }
+
+    /// Starts an episode; `seed` restarts the generator, `None` continues it.
+    /// Returns `(observation, info)`.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<ResetResult<'py>> {
+        guard(py, || {
+            let mut obs = vec![0.0f32; self.obs_dim];
+            let (res, info) = py.detach(|| {
+                let mut env = self.lock();
+                let res = env.reset(seed, &mut obs);
+                (res, *env.info())
+            });
+            res.map_err(|e| to_py(py, e))?;
+            Ok((PyArray1::from_vec(py, obs), PyArray1::from_slice(py, &info)))
+        })
+    }
+
+    /// Advances one control step with a float32 action of length 9.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        action: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<StepResult<'py>> {
+        guard(py, || {
+            if action.len() != tripod_env::NUM_JOINTS {
+                return Err(raise(
+                    py,
+                    "ActionShapeError",
+                    format!(
+                        "action has shape ({},), expected ({},)",
+                        action.len(),
+                        tripod_env::NUM_JOINTS
+                    ),
+                    &[],
+                ));
+            }
+            let action: Vec<f32> = action.as_array().iter().copied().collect();
+            let mut obs = vec![0.0f32; self.obs_dim];
+            let mut terms = vec![0.0f32; self.reward_terms.len()];
+            let (res, info) = py.detach(|| {
+                let mut env = self.lock();
+                let res = env.step(&action, &mut obs, &mut terms);
+                (res, *env.info())
+            });
+            let out = res.map_err(|e| to_py(py, e))?;
+            Ok((
+                PyArray1::from_vec(py, obs),
+                out.reward,
+                out.terminated,
+                out.truncated,
+                out.physics_fault,
+                PyArray1::from_vec(py, terms),
+                PyArray1::from_slice(py, &info),
+            ))
+        })
+    }
+
+    /// Control steps since the last reset.
+    #[getter]
+    fn elapsed_steps(&self) -> usize {
+        self.lock().elapsed_steps()
+    }
+
+    /// The episode's task command (walk: forward m/s, lateral m/s, yaw rate rad/s).
+    #[getter]
+    fn command(&self) -> [f64; 3] {
+        self.lock().task_state().command
+    }
+
+    /// Ground truth of the current state as a dict of floats and lists (None after a physics
+    /// fault): platform pose and velocity, joint angles and velocities.
+    fn ground_truth<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let env = self.lock();
+        let Some(s) = env.state() else {
+            return Ok(None);
+        };
+        let d = pyo3::types::PyDict::new(py);
+        let t = s.world_from_base.translation.vector;
+        let q = s.world_from_base.rotation.coords; // x, y, z, w
+        d.set_item("base_pos_in_world_m", [t.x, t.y, t.z])?;
+        d.set_item("base_quat_in_world_wxyz", [q.w, q.x, q.y, q.z])?;
+        d.set_item("joint_pos_rad", s.joint_pos_rad.to_vec())?;
+        d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
+        d.set_item("time_secs", s.time_secs)?;
+        Ok(Some(d))
+    }
+}

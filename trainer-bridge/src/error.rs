@@ -1,0 +1,147 @@
+//! Maps `tripod_env::Error` to the exception classes of `tripod_gym.errors` (defined in
+//! Python, so they can also subclass `ValueError`/`RuntimeError`), with the error's structured
+//! fields as attributes, and keeps panics out of Python.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use tripod_env::Error;
+
+/// Builds an instance of `tripod_gym.errors.<class>` with `message` and `attrs` set.
+pub fn raise(py: Python<'_>, class: &str, message: String, attrs: &[(&str, Py<PyAny>)]) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("tripod_gym.errors")?.getattr(class)?;
+        let kwargs = PyDict::new(py);
+        for (k, v) in attrs {
+            kwargs.set_item(k, v)?;
+        }
+        let exc = cls.call((message.clone(),), Some(&kwargs))?;
+        Ok(PyErr::from_value(exc))
+    };
+    // If the Python package itself is broken, still raise something readable.
+    build().unwrap_or_else(|e| e)
+}
+
+/// Converts a core error into the matching Python exception.
+pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
+    let msg = err.to_string();
+    let o = |v: Py<PyAny>| v;
+    macro_rules! obj {
+        ($v:expr) => {
+            o($v.into_pyobject(py)
+                .map(|b| b.into_any().unbind())
+                .unwrap_or_else(|_| py.None()))
+        };
+    }
+    match err {
+        Error::InvalidConfig {
+            field,
+            value,
+            reason,
+        } => raise(
+            py,
+            "ConfigError",
+            msg,
+            &[
+                ("field", obj!(field)),
+                ("value", obj!(value)),
+                ("reason", obj!(reason)),
+            ],
+        ),
+        Error::ConfigParse { origin, message } => raise(
+            py,
+            "ConfigError",
+            msg,
+            &[
+                ("origin", obj!(origin.map(|p| p.display().to_string()))),
+                ("reason", obj!(message)),
+            ],
+        ),
+        Error::Io { path, .. } => raise(
+            py,
+            "TripodIOError",
+            msg,
+            &[("path", obj!(path.display().to_string()))],
+        ),
+        Error::NonFiniteAction {
+            env_index,
+            entry,
+            joint,
+            value,
+        } => raise(
+            py,
+            "NonFiniteActionError",
+            msg,
+            &[
+                ("env_index", obj!(env_index)),
+                ("entry", obj!(entry)),
+                ("joint", obj!(joint)),
+                ("value", obj!(value)),
+            ],
+        ),
+        Error::ActionOutOfRange {
+            env_index,
+            entry,
+            joint,
+            value,
+            ..
+        } => raise(
+            py,
+            "ActionOutOfRangeError",
+            msg,
+            &[
+                ("env_index", obj!(env_index)),
+                ("entry", obj!(entry)),
+                ("joint", obj!(joint)),
+                ("value", obj!(value)),
+            ],
+        ),
+        Error::BufferSize {
+            name,
+            expected,
+            actual,
+        } => {
+            let class = if name == "actions" || name == "action" {
+                "ActionShapeError"
+            } else {
+                "ShapeError"
+            };
+            raise(
+                py,
+                class,
+                msg,
+                &[
+                    ("name", obj!(name)),
+                    ("expected", obj!(expected)),
+                    ("actual", obj!(actual)),
+                ],
+            )
+        }
+        Error::NeedsReset { env_index } => {
+            raise(py, "ResetNeeded", msg, &[("env_index", obj!(env_index))])
+        }
+        other => raise(py, "TripodError", other.to_string(), &[]),
+    }
+}
+
+/// Runs `f`, turning a panic into `tripod_gym.errors.InternalError` (a bug in tripod-gym,
+/// never the caller's fault; the object stays usable only if the panic left it consistent).
+pub fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(raise(
+                py,
+                "InternalError",
+                format!("internal error in tripod-gym (please report): {what}"),
+                &[],
+            ))
+        }
+    }
+}

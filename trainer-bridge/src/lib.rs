@@ -1,0 +1,24 @@
+//! `tripod_gym._native`: the Python face of `tripod-env`.
+//!
+//! This crate only converts types (numpy arrays, dicts, exceptions) and releases the GIL
+//! around simulation work; it holds no physics. Its modules mirror `tripod-env`'s one to one:
+//! [`config`], [`env`], [`vec_env`] and [`error`]. No Rust panic reaches Python: every entry
+//! point runs under [`error::guard`], which turns a panic into `tripod_gym.InternalError`.
+
+use pyo3::prelude::*;
+
+pub mod config;
+pub mod env;
+pub mod error;
+pub mod vec_env;
+
+/// The extension module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    config::register(m)?;
+    m.add_class::<env::NativeEnv>()?;
+    m.add_class::<vec_env::NativeVecEnv>()?;
+    m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
+    Ok(())
+}

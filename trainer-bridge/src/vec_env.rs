@@ -1,0 +1,300 @@
+//! `NativeVecEnv`: the core's [`VecEnv`]; `tripod_gym.vector.TripodVectorEnv` and
+//! `tripod_gym.sb3.TripodVecEnv` wrap it. One call steps every env with the GIL released.
+
+use std::sync::Mutex;
+use std::time::Instant;
+
+use numpy::ndarray::{Array1, Array2};
+use numpy::PyUntypedArrayMethods;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use tripod_env::vec_env::VecBuffers;
+use tripod_env::{AutoresetMode, Seeds, VecEnv, INFO_FIELDS, NUM_JOINTS};
+
+use crate::config::parse;
+use crate::error::{guard, raise, to_py};
+
+const INFO_DIM: usize = INFO_FIELDS.len();
+
+fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<AutoresetMode> {
+    match mode {
+        "next-step" => Ok(AutoresetMode::NextStep),
+        "same-step" => Ok(AutoresetMode::SameStep),
+        "disabled" => Ok(AutoresetMode::Disabled),
+        other => Err(raise(
+            py,
+            "ConfigError",
+            format!("invalid autoreset mode {other:?}: must be next-step, same-step or disabled"),
+            &[],
+        )),
+    }
+}
+
+fn resolve_threads(num_threads: Option<usize>) -> usize {
+    num_threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// N tripods stepped in parallel. Results do not depend on the thread count.
+#[pyclass(module = "tripod_gym._native", name = "NativeVecEnv")]
+pub struct NativeVecEnv {
+    inner: Mutex<Inner>,
+    config_toml: String,
+    num_envs: usize,
+    obs_dim: usize,
+    reward_terms: Vec<&'static str>,
+    num_threads: usize,
+}
+
+struct Inner {
+    vec: VecEnv,
+    /// Process that built the worker pool: a forked child has no workers and rebuilds it.
+    pool_pid: u32,
+}
+
+/// `(observations, info)` after a reset.
+type ResetArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f64>>);
+
+/// Copies of the step buffers, in the order documented on `NativeVecEnv.step`.
+type StepArrays<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Option<Bound<'py, PyArray2<f32>>>,
+    Option<Bound<'py, PyArray2<f64>>>,
+);
+
+impl NativeVecEnv {
+    fn with_inner<T: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut VecEnv) -> tripod_env::Result<T> + Send,
+    ) -> PyResult<T> {
+        let threads = self.num_threads;
+        py.detach(|| {
+            let mut inner = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+            let pid = std::process::id();
+            if inner.pool_pid != pid {
+                inner.vec.set_num_threads(Some(threads))?;
+                inner.pool_pid = pid;
+            }
+            f(&mut inner.vec)
+        })
+        .map_err(|e| to_py(py, e))
+    }
+
+    fn array2<'py, T: numpy::Element + Copy>(
+        py: Python<'py>,
+        data: &[T],
+        cols: usize,
+    ) -> Bound<'py, PyArray2<T>> {
+        Array2::from_shape_vec((data.len() / cols.max(1), cols), data.to_vec())
+            .expect("buffer is rows x cols")
+            .into_pyarray(py)
+    }
+}
+
+#[pymethods]
+impl NativeVecEnv {
+    /// `autoreset_mode`: `next-step`, `same-step` or `disabled`. `num_threads`: worker threads
+    /// (default: all cores).
+    #[new]
+    #[pyo3(signature = (config_toml, num_envs, autoreset_mode="next-step", num_threads=None))]
+    fn new(
+        py: Python<'_>,
+        config_toml: &str,
+        num_envs: usize,
+        autoreset_mode: &str,
+        num_threads: Option<usize>,
+    ) -> PyResult<Self> {
+        guard(py, || {
+            let cfg = parse(py, config_toml)?;
+            let config_toml = cfg.to_toml_string();
+            let mode = parse_mode(py, autoreset_mode)?;
+            if num_threads == Some(0) {
+                return Err(raise(
+                    py,
+                    "ConfigError",
+                    "invalid config: `num_threads` = 0: must be >= 1".into(),
+                    &[],
+                ));
+            }
+            let threads = resolve_threads(num_threads);
+            let vec = py
+                .detach(|| VecEnv::new(cfg, num_envs, Some(threads), mode))
+                .map_err(|e| to_py(py, e))?;
+            Ok(Self {
+                num_envs,
+                obs_dim: vec.observation_dim(),
+                reward_terms: vec.reward_terms().to_vec(),
+                inner: Mutex::new(Inner {
+                    vec,
+                    pool_pid: std::process::id(),
+                }),
+                config_toml,
+                num_threads: threads,
+            })
+        })
+    }
+
+    /// The canonical config TOML.
+    #[getter]
+    fn config_toml(&self) -> &str {
+        &self.config_toml
+    }
+
+    /// Number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    /// Observation length of one env.
+    #[getter]
+    fn observation_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Reward term names.
+    #[getter]
+    fn reward_terms(&self) -> Vec<&'static str> {
+        self.reward_terms.clone()
+    }
+
+    /// Worker threads.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.num_threads
+    }
+
+    /// Resets the envs where `mask` is true (all when None). `seed`: env i gets `seed + i`;
+    /// `seeds`: one per env; neither: generators continue. Returns `(observations, info)`
+    /// for all envs (rows of unmasked envs unchanged).
+    #[pyo3(signature = (seed=None, seeds=None, mask=None))]
+    fn reset<'py>(
+        &self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        seeds: Option<Vec<u64>>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
+    ) -> PyResult<ResetArrays<'py>> {
+        guard(py, || {
+            let mask: Option<Vec<bool>> = mask.map(|m| m.as_array().to_vec());
+            let (obs, info) = self.with_inner(py, |vec| {
+                let s = match (&seeds, seed) {
+                    (Some(list), _) => Seeds::List(list),
+                    (None, Some(s)) => Seeds::Base(s),
+                    (None, None) => Seeds::Continue,
+                };
+                vec.reset_masked(mask.as_deref(), s)?;
+                let b = vec.buffers();
+                Ok((b.observations.clone(), b.info.clone()))
+            })?;
+            Ok((
+                Self::array2(py, &obs, self.obs_dim),
+                Self::array2(py, &info, INFO_DIM),
+            ))
+        })
+    }
+
+    /// Steps all envs with float32 actions of shape `(num_envs, 9)`. Returns fresh arrays:
+    /// `(observations, rewards, terminated, truncated, physics_fault, reward_terms, info,
+    /// has_final, final_observations, final_info)`; the last two are None when no env has a
+    /// final observation (same-step mode only). In same-step mode the reward terms and
+    /// physics_fault of an env with `has_final` are those of its terminal step.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<StepArrays<'py>> {
+        guard(py, || {
+            let shape = actions.shape();
+            if shape != [self.num_envs, NUM_JOINTS] {
+                return Err(raise(
+                    py,
+                    "ActionShapeError",
+                    format!(
+                        "actions have shape {shape:?}, expected ({}, {NUM_JOINTS})",
+                        self.num_envs
+                    ),
+                    &[],
+                ));
+            }
+            let owned;
+            let flat: &[f32] = match actions.as_slice() {
+                Ok(s) => s,
+                Err(_) => {
+                    owned = actions.as_array().iter().copied().collect::<Vec<f32>>();
+                    &owned
+                }
+            };
+            let b: VecBuffers = self.with_inner(py, |vec| {
+                vec.step(flat)?;
+                Ok(vec.buffers().clone())
+            })?;
+            let any_final = b.has_final.iter().any(|&f| f);
+            Ok((
+                Self::array2(py, &b.observations, self.obs_dim),
+                PyArray1::from_vec(py, b.rewards),
+                PyArray1::from_vec(py, b.terminated),
+                PyArray1::from_vec(py, b.truncated),
+                PyArray1::from_vec(py, b.physics_fault),
+                Self::array2(py, &b.reward_terms, self.reward_terms.len()),
+                Self::array2(py, &b.info, INFO_DIM),
+                Array1::from_vec(b.has_final).into_pyarray(py),
+                any_final.then(|| Self::array2(py, &b.final_observations, self.obs_dim)),
+                any_final.then(|| Self::array2(py, &b.final_info, INFO_DIM)),
+            ))
+        })
+    }
+
+    /// Rebuilds the worker pool with `num_threads` threads (results do not change).
+    fn set_num_threads(&mut self, py: Python<'_>, num_threads: usize) -> PyResult<()> {
+        if num_threads == 0 {
+            return Err(raise(
+                py,
+                "ConfigError",
+                "invalid config: `num_threads` = 0: must be >= 1".into(),
+                &[],
+            ));
+        }
+        self.num_threads = num_threads;
+        self.with_inner(py, |vec| vec.set_num_threads(Some(num_threads)))
+    }
+}
+
+/// Env steps per second of the Rust batch alone (no Python in the loop): `num_envs` envs,
+/// `num_steps` vector steps after one warm-up step, actions a fixed smooth pattern.
+#[pyfunction]
+#[pyo3(signature = (config_toml, num_envs, num_steps, num_threads=None))]
+pub fn bench_batch(
+    py: Python<'_>,
+    config_toml: &str,
+    num_envs: usize,
+    num_steps: usize,
+    num_threads: Option<usize>,
+) -> PyResult<f64> {
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        let threads = resolve_threads(num_threads);
+        py.detach(|| {
+            let mut vec = VecEnv::new(cfg, num_envs, Some(threads), AutoresetMode::NextStep)?;
+            vec.reset(Seeds::Base(0))?;
+            let mut actions = vec![0.0f32; num_envs * NUM_JOINTS];
+            vec.step(&actions)?;
+            let start = Instant::now();
+            for t in 0..num_steps {
+                for (k, a) in actions.iter_mut().enumerate() {
+                    *a = 0.3 * ((t as f32) * 0.2 + k as f32).sin();
+                }
+                vec.step(&actions)?;
+            }
+            Ok((num_envs * num_steps) as f64 / start.elapsed().as_secs_f64())
+        })
+        .map_err(|e| to_py(py, e))
+    })
+}
