@@ -102,3 +102,26 @@ def test_exported_policy_matches_torch(tmp_path) -> None:
     with torch.no_grad():
         expected, _ = model.predict(env.normalize_obs(obs), deterministic=True)
     np.testing.assert_allclose(np.clip(x, -1, 1), expected, atol=1e-5)
+
+
+def test_train_sac_command(tmp_path) -> None:
+    run = tmp_path / "sac"
+    cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "stand", "--algo", "sac",
+           "--timesteps", "2500", "--n-envs", "2", "--run-dir", str(run), "--eval-every", "100000",
+           "--no-progress", "--set", "task_max_episode_steps=50"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    p = np.load(run / "policy.npz")
+    assert bool(p["tanh_squash"]) and p["layer0_weight"].shape[1] == p["obs_mean"].shape[0]
+
+
+def test_bench_command_prints_every_api() -> None:
+    out = subprocess.run([sys.executable, "-m", "tripod_gym", "bench", "--envs", "1,4",
+                          "--seconds", "0.05", "--repeats", "1"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = [line.split("|") for line in out.stdout.splitlines() if line.strip()[:1].isdigit()]
+    assert [int(r[0]) for r in rows] == [1, 4]
+    for r in rows:
+        assert float(r[1].replace(",", "")) > 0  # Rust batch steps/s
+        assert "%" in r[2] and "%" in r[3]       # both Python APIs, as a ratio to Rust

@@ -77,11 +77,7 @@ impl NativeEnv {
     /// Starts an episode; `seed` restarts the generator, `None` continues it.
     /// Returns `(observation, info)`.
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(
-        &self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<ResetResult<'py>> {
+    fn reset<'py>(&self, py: Python<'py>, seed: Option<u64>) -> PyResult<ResetResult<'py>> {
         guard(py, || {
             let mut obs = vec![0.0f32; self.obs_dim];
             let (res, info) = py.detach(|| {

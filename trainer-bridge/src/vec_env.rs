@@ -267,30 +267,29 @@ impl NativeVecEnv {
     }
 }
 
-/// Env steps per second of the Rust batch alone (no Python in the loop): `num_envs` envs,
-/// `num_steps` vector steps after one warm-up step, actions a fixed smooth pattern.
+/// Env steps per second of the Rust batch alone (no Python in the loop): `num_envs` envs
+/// stepped `num_steps` times, after one warm-up step, with the constant `actions`
+/// (`num_envs x 9`, so Python-side timings can use the very same ones).
 #[pyfunction]
-#[pyo3(signature = (config_toml, num_envs, num_steps, num_threads=None))]
+#[pyo3(signature = (config_toml, actions, num_steps, num_threads=None))]
 pub fn bench_batch(
     py: Python<'_>,
     config_toml: &str,
-    num_envs: usize,
+    actions: PyReadonlyArray2<'_, f32>,
     num_steps: usize,
     num_threads: Option<usize>,
 ) -> PyResult<f64> {
     guard(py, || {
         let cfg = parse(py, config_toml)?;
         let threads = resolve_threads(num_threads);
+        let num_envs = actions.shape()[0];
+        let actions: Vec<f32> = actions.as_array().iter().copied().collect();
         py.detach(|| {
             let mut vec = VecEnv::new(cfg, num_envs, Some(threads), AutoresetMode::NextStep)?;
             vec.reset(Seeds::Base(0))?;
-            let mut actions = vec![0.0f32; num_envs * NUM_JOINTS];
             vec.step(&actions)?;
             let start = Instant::now();
-            for t in 0..num_steps {
-                for (k, a) in actions.iter_mut().enumerate() {
-                    *a = 0.3 * ((t as f32) * 0.2 + k as f32).sin();
-                }
+            for _ in 0..num_steps {
                 vec.step(&actions)?;
             }
             Ok((num_envs * num_steps) as f64 / start.elapsed().as_secs_f64())

@@ -16,53 +16,58 @@ from . import _native
 from .config import build_config
 
 
-def _median_rate(step: Callable[[], None], steps: int, num_envs: int, repeats: int) -> float:
-    step()  # warm-up (first step allocates)
-    rates = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(steps):
-            step()
-        rates.append(steps * num_envs / (time.perf_counter() - t))
-    return statistics.median(rates)
+def _rate(step: Callable[[], None], steps: int, num_envs: int) -> float:
+    t = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * num_envs / (time.perf_counter() - t)
 
 
 def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
           threads: int | None, with_sync: bool) -> list[dict[str, Any]]:
+    """Times each API `repeats` times, interleaved (Rust, Python vector, SB3, Sync, Rust,
+    ...) so that drifts of the machine's speed hit all of them alike; returns medians."""
     import gymnasium as gym
 
     from .envs import TripodEnv
     from .vector import TripodVectorEnv
 
+    try:
+        from .sb3 import TripodVecEnv
+    except ImportError:  # SB3 not installed
+        TripodVecEnv = None  # type: ignore[assignment,misc]  # noqa: N806
+
     cfg = build_config(task)
     rows = []
     for n in env_counts:
-        # Size each timing to about `seconds` from a quick probe of the Rust batch.
-        probe = _native.bench_batch(cfg, n, 3, threads)
-        steps = max(3, int(seconds * probe / n))
-        rust = statistics.median(_native.bench_batch(cfg, n, steps, threads) for _ in range(repeats))
-        row: dict[str, Any] = {"num_envs": n, "rust_batch": rust}
+        # The same constant actions everywhere, so every API simulates the same thing.
         rng = np.random.default_rng(0)
         actions = (0.3 * rng.uniform(-1, 1, (n, 9))).astype(np.float32)
-
+        # Size each timing to about `seconds` from a quick probe of the Rust batch.
+        probe = _native.bench_batch(cfg, actions, 3, threads)
+        steps = max(3, int(seconds * probe / n))
+        apis: dict[str, Callable[[], None]] = {}
         vec = TripodVectorEnv(n, task=task, num_threads=threads)
         vec.reset(seed=0)
-        row["gymnasium_vector_env"] = _median_rate(lambda: vec.step(actions), steps, n, repeats)
-        try:
-            from .sb3 import TripodVecEnv
-
+        apis["gymnasium_vector_env"] = lambda: vec.step(actions)  # noqa: B023
+        if TripodVecEnv is not None:
             sb3 = TripodVecEnv(n, task=task, num_threads=threads)
             sb3.reset()
-            row["sb3_vec_env"] = _median_rate(lambda: sb3.step(actions), steps, n, repeats)
-        except ImportError:
-            row["sb3_vec_env"] = float("nan")
+            apis["sb3_vec_env"] = lambda: sb3.step(actions)  # noqa: B023
         if with_sync and n <= 64:
             sync = gym.vector.SyncVectorEnv([lambda: TripodEnv(task=task) for _ in range(n)])
             sync.reset(seed=0)
-            row["sync_vector_env"] = _median_rate(lambda: sync.step(actions), max(3, steps // 2), n,
-                                                  repeats)
-        else:
-            row["sync_vector_env"] = float("nan")
+            apis["sync_vector_env"] = lambda: sync.step(actions)  # noqa: B023
+        for step in apis.values():
+            step()  # warm-up
+        samples: dict[str, list[float]] = {"rust_batch": [], **{k: [] for k in apis}}
+        for _ in range(repeats):
+            samples["rust_batch"].append(_native.bench_batch(cfg, actions, steps, threads))
+            for name, step in apis.items():
+                samples[name].append(_rate(step, steps, n))
+        row: dict[str, Any] = {"num_envs": n}
+        for name in ("rust_batch", "gymnasium_vector_env", "sb3_vec_env", "sync_vector_env"):
+            row[name] = statistics.median(samples[name]) if samples.get(name) else float("nan")
         rows.append(row)
         print(_format_row(row), flush=True)
     return rows
