@@ -1,6 +1,7 @@
 //! The simulation against the thesis's analytic models and the acceptance bounds of the core.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
+use tripod_env::analysis::pendulum::two_leg_stance;
 use tripod_env::physics::{PhysicsParams, RobotState};
 use tripod_env::robot::{JointLimits, LINK_NAMES, NUM_LINKS};
 use tripod_env::{ControlMode, MassPreset, MotorConfig, RobotConfig, RobotModel, TripodEnv};
@@ -102,9 +103,9 @@ fn foot_normal_forces_sum_to_the_weight_for_every_mass_preset() {
     }
 }
 
-/// Whole-robot mass, centre of mass and inertia tensor about it, from the model and the
-/// inertias the backend simulates (armature and inertia floor included).
-fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, Matrix3<f64>) {
+/// Whole-robot mass, centre of mass, and the inertia the backend adds to each link beyond the
+/// model's (armature and inertia floor).
+fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) {
     let cfg = env.config();
     let model = RobotModel::new(&cfg.robot);
     let params = PhysicsParams {
@@ -115,63 +116,13 @@ fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, Matrix3<f64>) {
         leg_contact_enabled: [true; 3],
     };
     let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
-    let com = model.com_in_base(&q);
     let extra: [[f64; 3]; NUM_LINKS] = std::array::from_fn(|l| {
         let sim = params.simulated_inertia_diag_kg_m2(l);
         let own = model.link_inertial(l).inertia_diag_kg_m2;
         [sim[0] - own[0], sim[1] - own[1], sim[2] - own[2]]
     });
     assert_eq!(LINK_NAMES.len(), NUM_LINKS);
-    (
-        cfg.robot.total_mass_kg(),
-        com,
-        model.inertia_about_point_in_base(&q, &com, &extra),
-    )
-}
-
-/// Two-leg stance of a rigid robot as an inverted pendulum rolling on its two spherical feet
-/// (thesis eqs. 3.15-3.18 with d fixed, plus the feet's rolling): with phi the angle of the
-/// centre of mass from the vertical above the line through the foot centres, l its distance
-/// from that line, r the foot radius and I_c the inertia about the line of ground contact,
-///   I_c(phi) phi'' - m r l sin(phi) phi'^2 = m g l sin(phi),
-///   I_c(phi) = I_line + m ((l sin phi)^2 + (l cos phi + r)^2).
-/// Integrated with RK4 at 10 us (error far below the 5% bound). Returns the times at which the
-/// platform has tilted by each of `tilts` (rad).
-fn pendulum_tip_times(
-    m: f64,
-    g: f64,
-    l: f64,
-    r: f64,
-    i_line: f64,
-    phi0: f64,
-    tilts: &[f64],
-) -> Vec<f64> {
-    let acc = |phi: f64, w: f64| {
-        let ic = i_line + m * ((l * phi.sin()).powi(2) + (l * phi.cos() + r).powi(2));
-        (m * g * l * phi.sin() + m * r * l * phi.sin() * w * w) / ic
-    };
-    let (mut phi, mut w, mut t) = (phi0, 0.0f64, 0.0);
-    let h = 1e-5;
-    let mut out = Vec::new();
-    for target in tilts {
-        while phi - phi0 < *target {
-            let (k1p, k1w) = (w, acc(phi, w));
-            let (k2p, k2w) = (
-                w + 0.5 * h * k1w,
-                acc(phi + 0.5 * h * k1p, w + 0.5 * h * k1w),
-            );
-            let (k3p, k3w) = (
-                w + 0.5 * h * k2w,
-                acc(phi + 0.5 * h * k2p, w + 0.5 * h * k2w),
-            );
-            let (k4p, k4w) = (w + h * k3w, acc(phi + h * k3p, w + h * k3w));
-            phi += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p);
-            w += h / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w);
-            t += h;
-        }
-        out.push(t);
-    }
-    out
+    (cfg.robot.total_mass_kg(), model.com_in_base(&q), extra)
 }
 
 #[test]
@@ -190,29 +141,14 @@ fn two_leg_stance_tips_like_a_rigid_inverted_pendulum() {
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(0), &mut obs).unwrap();
 
-    let (m, com, inertia) = rigid_body_of(&env);
-    let model = env.model().clone();
-    let pose = cfg.robot.nominal_pose_rad;
-    let (pb, pc) = (
-        model.foot_pos_in_base(1, pose),
-        model.foot_pos_in_base(2, pose),
-    );
-    let u = (pc - pb).normalize();
-    let rel = com - pb;
-    let d = rel - u * rel.dot(&u);
-    let l = d.norm();
-    let phi0 = (d.dot(&Vector3::z()) / l).clamp(-1.0, 1.0).acos();
-    let i_line = (u.transpose() * inertia * u)[0];
+    // The analytic pendulum (tripod_env::analysis::pendulum) from the same mass distribution
+    // and the inertias the backend simulates.
+    let (_, _, extra) = rigid_body_of(&env);
+    let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
+    let (pendulum, phi0) = two_leg_stance(env.model(), &q, 0, cfg.sim.gravity_m_per_s2, &extra);
+    let (l, i_line) = (pendulum.com_distance_m, pendulum.inertia_com_kg_m2);
     let tilts = [5f64, 10.0, 20.0].map(f64::to_radians);
-    let expected = pendulum_tip_times(
-        m,
-        cfg.sim.gravity_m_per_s2,
-        l,
-        cfg.robot.foot_radius_m,
-        i_line,
-        phi0,
-        &tilts,
-    );
+    let expected = pendulum.tip_times(phi0, &tilts);
 
     let mut simulated = Vec::new();
     let mut terms = vec![0.0; env.reward_terms().len()];
