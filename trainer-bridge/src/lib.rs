@@ -7,6 +7,7 @@
 
 use pyo3::prelude::*;
 
+pub mod analysis;
 pub mod config;
 pub mod env;
 pub mod error;
@@ -17,6 +18,7 @@ pub mod vec_env;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     config::register(m)?;
+    analysis::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;

@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "load_config_file", "normalize_config", "observation_layout", "reward_terms"]
+__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_tipping"]
 
 __version__: str
 INFO_FIELDS: list[tuple[str, str]]
@@ -22,6 +22,35 @@ def bench_batch(
     num_steps: int,
     num_threads: int | None = None,
 ) -> float: ...
+
+def leg_forward_kinematics(config_toml: str, q: NDArray[np.float64]) -> NDArray[np.float64]: ...
+def leg_jacobian(config_toml: str, q: NDArray[np.float64]) -> NDArray[np.float64]: ...
+def leg_inverse_kinematics(
+    config_toml: str,
+    target: NDArray[np.float64],
+    branch: str = "down",
+    check_limits: bool = True,
+) -> NDArray[np.float64]: ...
+def split_normal_forces(
+    feet_xy: NDArray[np.float64], cop_xy: NDArray[np.float64], load_n: float
+) -> NDArray[np.float64]: ...
+def stance_statics(
+    config_toml: str,
+    q: NDArray[np.float64],
+    base_height_m: float | None = None,
+    yaw_rad: float = 0.0,
+    external_force_n: NDArray[np.float64] | None = None,
+    external_point_m: NDArray[np.float64] | None = None,
+) -> dict[str, Any]: ...
+def motor_feasibility(
+    config_toml: str,
+    time_secs: NDArray[np.float64],
+    torque_nm: NDArray[np.float64],
+    speed_rad_per_s: NDArray[np.float64],
+) -> dict[str, Any]: ...
+def two_leg_tipping(
+    config_toml: str, q: NDArray[np.float64], lifted_leg: int, tilts_rad: list[float]
+) -> dict[str, Any]: ...
 
 @final
 class NativeEnv:

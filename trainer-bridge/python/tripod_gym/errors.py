@@ -22,6 +22,7 @@ __all__ = [
     "ResetNeeded",
     "TripodIOError",
     "InternalError",
+    "AnalysisError",
 ]
 
 
@@ -80,3 +81,8 @@ class TripodIOError(TripodError, OSError):
 
 class InternalError(TripodError, RuntimeError):
     """A bug inside tripod_gym (a Rust panic caught at the boundary). Please report it."""
+
+
+class AnalysisError(TripodError, ValueError):
+    """An analytic model has no solution for the input (unreachable foot target, joint
+    limit, centre of pressure outside the support triangle, degenerate support)."""
