@@ -76,3 +76,23 @@ def test_two_leg_tipping_slows_with_a_lower_centre_of_mass() -> None:
     assert abs(r["mass_kg"] - 6.3) < 1e-12
     with pytest.raises(tripod_gym.ConfigError):
         analysis.two_leg_tipping(3, tilts)
+
+
+def test_figures_command(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "tripod_gym", "figures", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert len(pngs) == 9 and "fig4_10_phase_portrait.png" in pngs
+    summary = json.loads((tmp_path / "figures.json").read_text())
+    s2 = summary["set 2"]
+    # Fig. 4.8: with the motion's accelerations unchanged, statics and inertia are linear in
+    # the mass, so half the mass needs half the torque.
+    assert abs(s2["peak_torque_half_mass_nm"] / s2["peak_torque_nm"] - 0.5) < 1e-6
+    md = summary["mass_distribution"]
+    # Heavier legs, lighter platform: less torque to hold the stance.
+    assert md["max_holding_torque_nm"][0] > md["max_holding_torque_nm"][-1]

@@ -260,7 +260,76 @@ fn two_leg_tipping<'py>(
     Ok(d)
 }
 
+/// Integrates the two-leg pendulum of `two_leg_tipping` (same config, pose and lifted leg)
+/// from `(phi0_rad, phi_dot0)` for `duration_secs` at `dt_secs`, with a perpendicular force
+/// `pulse_force_n` on the centre of mass during the first `pulse_secs` (eq. 3.94's f_p,
+/// positive tips further). Returns `(time, phi, phi_dot, error_estimate)`.
+#[pyfunction]
+#[pyo3(signature = (config_toml, q, lifted_leg, phi0_rad, phi_dot0, duration_secs, dt_secs=1e-4, pulse_force_n=0.0, pulse_secs=0.0))]
+#[allow(clippy::too_many_arguments)]
+fn two_leg_simulate<'py>(
+    py: Python<'py>,
+    config_toml: &str,
+    q: PyReadonlyArray1<'py, f64>,
+    lifted_leg: usize,
+    phi0_rad: f64,
+    phi_dot0: f64,
+    duration_secs: f64,
+    dt_secs: f64,
+    pulse_force_n: f64,
+    pulse_secs: f64,
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    f64,
+)> {
+    let cfg = parse(py, config_toml)?;
+    if lifted_leg > 2 {
+        return Err(raise(
+            py,
+            "ConfigError",
+            format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
+            &[],
+        ));
+    }
+    if !(dt_secs > 0.0 && duration_secs >= 0.0 && duration_secs / dt_secs < 1e8) {
+        return Err(raise(
+            py,
+            "ConfigError",
+            "need dt_secs > 0 and at most 1e8 steps".into(),
+            &[],
+        ));
+    }
+    let model = RobotModel::new(&cfg.robot);
+    let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
+    let (p, _) = two_leg_stance(
+        &model,
+        &q,
+        lifted_leg,
+        cfg.sim.gravity_m_per_s2,
+        &[[0.0; 3]; NUM_LINKS],
+    );
+    let lever = p.com_distance_m;
+    let traj = py.detach(|| {
+        p.simulate(phi0_rad, phi_dot0, duration_secs, dt_secs, |t| {
+            if t < pulse_secs {
+                pulse_force_n * lever
+            } else {
+                0.0
+            }
+        })
+    });
+    Ok((
+        PyArray1::from_vec(py, traj.time_secs),
+        PyArray1::from_vec(py, traj.phi_rad),
+        PyArray1::from_vec(py, traj.phi_dot_rad_per_s),
+        traj.max_error_estimate_rad,
+    ))
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(two_leg_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(leg_forward_kinematics, m)?)?;
     m.add_function(wrap_pyfunction!(leg_jacobian, m)?)?;
     m.add_function(wrap_pyfunction!(leg_inverse_kinematics, m)?)?;

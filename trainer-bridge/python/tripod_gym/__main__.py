@@ -8,13 +8,14 @@ COMMANDS = {
     "train": "train a gait (stable-baselines3 PPO or SAC) into a run folder",
     "evaluate": "mean return, forward speed and falls of a trained run",
     "bench": "env steps/s of the Rust batch and of each Python API",
+    "figures": "the thesis's figs. 4.1-4.10 and a mass-distribution study from the models",
 }
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: python -m tripod_gym {train,evaluate,bench} [--help]\n")
+        print("usage: python -m tripod_gym {train,evaluate,bench,figures} [--help]\n")
         for name, what in COMMANDS.items():
             print(f"  {name:<9} {what}")
         sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
@@ -23,6 +24,8 @@ def main(argv: list[str] | None = None) -> None:
         from .train import main as run
     elif cmd == "evaluate":
         from .evaluate import main as run
+    elif cmd == "figures":
+        from .figures import main as run
     else:
         from .bench import main as run
     run(rest)

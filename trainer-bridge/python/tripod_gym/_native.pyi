@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_tipping"]
+__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_simulate", "two_leg_tipping"]
 
 __version__: str
 INFO_FIELDS: list[tuple[str, str]]
@@ -51,6 +51,18 @@ def motor_feasibility(
 def two_leg_tipping(
     config_toml: str, q: NDArray[np.float64], lifted_leg: int, tilts_rad: list[float]
 ) -> dict[str, Any]: ...
+
+def two_leg_simulate(
+    config_toml: str,
+    q: NDArray[np.float64],
+    lifted_leg: int,
+    phi0_rad: float,
+    phi_dot0: float,
+    duration_secs: float,
+    dt_secs: float = 0.0001,
+    pulse_force_n: float = 0.0,
+    pulse_secs: float = 0.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]: ...
 
 @final
 class NativeEnv:

@@ -26,6 +26,7 @@ __all__ = [
     "stance_statics",
     "motor_feasibility",
     "two_leg_tipping",
+    "two_leg_simulate",
 ]
 
 
@@ -106,3 +107,30 @@ def two_leg_tipping(
         q = np.tile(tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"], 3)
     return _native.two_leg_tipping(cfg_toml, _f64(q), int(lifted_leg),
                                    [float(t) for t in np.atleast_1d(tilts_rad)])
+
+
+def two_leg_simulate(
+    lifted_leg: int,
+    phi0_rad: float,
+    phi_dot0: float,
+    duration_secs: float,
+    dt_secs: float = 1e-4,
+    pulse_force_n: float = 0.0,
+    pulse_secs: float = 0.0,
+    q: ArrayLike | None = None,
+    **config: Any,
+) -> dict[str, Any]:
+    """The two-leg pendulum of :func:`two_leg_tipping` integrated (RK4, step-doubling error
+    estimate) from an arbitrary state, with a perpendicular force pulse on the centre of mass
+    (fig. 4.9). Returns ``time_secs``, ``phi_rad``, ``phi_dot_rad_per_s`` and
+    ``error_estimate_rad``; stops once the robot lies flat (``|phi| > pi/2``)."""
+    cfg_toml = build_config(**config)
+    if q is None:
+        import tomllib
+
+        q = np.tile(tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"], 3)
+    t, phi, w, err = _native.two_leg_simulate(cfg_toml, _f64(q), int(lifted_leg), float(phi0_rad),
+                                              float(phi_dot0), float(duration_secs),
+                                              float(dt_secs), float(pulse_force_n),
+                                              float(pulse_secs))
+    return {"time_secs": t, "phi_rad": phi, "phi_dot_rad_per_s": w, "error_estimate_rad": err}
