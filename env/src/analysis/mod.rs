@@ -8,7 +8,8 @@
 //!   triangle (eq. 3.9), stance-leg joint torques by virtual work (eqs. 3.5, 3.81-3.87);
 //! - [`motor`]: motor feasibility of a torque-speed demand;
 //! - [`pendulum`]: two-leg stance as an inverted pendulum (eqs. 3.15-3.18, 3.94-3.96) and
-//!   tipping times.
+//!   tipping times;
+//! - [`vhc`]: virtual holonomic constraints for the planar two-leg models (eqs. 2.26-2.30).
 //!
 //! ## Assumptions
 //! Each function names the assumptions of the thesis's table 1.1 it makes:
@@ -30,3 +31,4 @@ pub mod kinematics;
 pub mod motor;
 pub mod pendulum;
 pub mod statics;
+pub mod vhc;
