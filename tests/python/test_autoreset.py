@@ -82,3 +82,23 @@ def test_thread_count_does_not_change_results() -> None:
         out.append(trace)
     for a, b in zip(*out):
         np.testing.assert_array_equal(a, b)
+
+
+def test_seed_lists_with_none_match_sync_vector_env() -> None:
+    """`None` entries continue that env's generator, as in SyncVectorEnv."""
+    native, sync = _pair(AutoresetMode.NEXT_STEP)
+    native.reset(seed=0)
+    sync.reset(seed=0)
+    actions = np.random.default_rng(1).uniform(-1, 1, (NUM_ENVS, 9)).astype(np.float32)
+    native.step(actions)
+    sync.step(actions)
+    seeds = [5, None, 7, None]
+    on, info_n = native.reset(seed=seeds)
+    os_, info_s = sync.reset(seed=seeds)
+    np.testing.assert_array_equal(on, os_)
+    assert data_equivalence(info_n, info_s)
+    for _ in range(5):
+        a = native.step(actions)
+        b = sync.step(actions)
+        for x, y in zip(a, b):
+            assert data_equivalence(x, y, exact=True)

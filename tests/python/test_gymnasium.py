@@ -135,3 +135,36 @@ def test_make_vec_vector_entry_point() -> None:
     obs2, rew, term, trunc, info = venv.step(venv.action_space.sample())
     assert rew.shape == (8,) and term.dtype == np.bool_ and obs2 is not obs
     assert info["_reward_alive"].all()
+
+
+def test_config_file_is_partial_keywords_and_task_apply_over_it(tmp_path) -> None:
+    path = tmp_path / "partial.toml"
+    path.write_text("[sim]\ncontrol_decimation = 5\n")
+    env = gym.make("tripod_gym/Walk-v0", config=str(path)).unwrapped
+    assert env.task == "walk" and env.config["sim"]["control_decimation"] == 5
+    cfg = tripod_gym.StandEnv(config=path, motor_preset="thesis-prototype").config
+    assert cfg["motor"]["gear_ratio"] == 100.0  # the preset applies under the file
+    weird = tmp_path / "lr=3e-4"
+    weird.mkdir()
+    (weird / "c.toml").write_text("[task]\nmax_episode_steps = 9\n")
+    assert tripod_gym.StandEnv(config=str(weird / "c.toml")).config["task"]["max_episode_steps"] == 9
+    # numpy values inside section dicts are accepted.
+    assert tripod_gym.StandEnv(task={"max_episode_steps": np.int64(7)}).config["task"]["max_episode_steps"] == 7
+    venv = gym.make_vec("tripod_gym/Walk-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        task={"max_episode_steps": 11})
+    assert venv.unwrapped.task == "walk" and venv.unwrapped.config["task"]["max_episode_steps"] == 11
+
+
+def test_invalid_seeds_and_counts_raise_value_errors() -> None:
+    env = tripod_gym.StandEnv()
+    for bad in (-1, 2**64, 1.5):
+        with pytest.raises(tripod_gym.SeedError):
+            env.reset(seed=bad)
+    vec = tripod_gym.TripodVectorEnv(2, task="stand")
+    with pytest.raises(tripod_gym.SeedError):
+        vec.reset(seed=[-1, 2])
+    with pytest.raises(tripod_gym.SeedError):
+        vec.reset(seed=2**64 - 1)  # env 1 would get 2**64
+    for kwargs in ({"num_threads": -1}, {"num_envs": 0}):
+        with pytest.raises(tripod_gym.ConfigError):
+            tripod_gym.TripodVectorEnv(**{"num_envs": 2, **kwargs})

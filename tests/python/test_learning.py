@@ -56,7 +56,8 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "walk", "--algo", "ppo",
            "--timesteps", "4096", "--n-envs", "4", "--run-dir", str(run), "--eval-every", "2048",
-           "--eval-episodes", "2", "--no-progress", "--set", "task_max_episode_steps=40"]
+           "--eval-episodes", "2", "--no-progress", "--set", "task_max_episode_steps=40",
+           "--set", "sim_physics_dt_secs=2e-3"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     for name in ("model.zip", "vecnormalize.pkl", "policy.npz", "learning_curve.png",

@@ -41,6 +41,8 @@ def test_matches_dummy_vec_env_step_for_step() -> None:
         np.testing.assert_array_equal(on, od)
         np.testing.assert_array_equal(rn, rd)
         np.testing.assert_array_equal(dn, dd)
+        for i_n, i_d in zip(infos_n, infos_d):  # every step, not only at episode ends
+            assert i_n["TimeLimit.truncated"] == i_d["TimeLimit.truncated"]
         for i in np.flatnonzero(dn):
             np.testing.assert_array_equal(
                 infos_n[i]["terminal_observation"], infos_d[i]["terminal_observation"]

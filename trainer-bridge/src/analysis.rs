@@ -42,9 +42,11 @@ fn leg_forward_kinematics<'py>(
     config_toml: &str,
     q: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let cfg = parse(py, config_toml)?;
-    let p = LegGeometry::of(&cfg.robot).foot_pos(vec_of::<3>(py, &q, "q")?);
-    Ok(PyArray1::from_slice(py, p.as_slice()))
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        let p = LegGeometry::of(&cfg.robot).foot_pos(vec_of::<3>(py, &q, "q")?);
+        Ok(PyArray1::from_slice(py, p.as_slice()))
+    })
 }
 
 /// Eq. 3.6 (corrected): the 3x3 foot Jacobian, row-major.
@@ -54,12 +56,14 @@ fn leg_jacobian<'py>(
     config_toml: &str,
     q: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let cfg = parse(py, config_toml)?;
-    let j = LegGeometry::of(&cfg.robot).jacobian(vec_of::<3>(py, &q, "q")?);
-    let rows: Vec<Vec<f64>> = (0..3)
-        .map(|r| (0..3).map(|c| j[(r, c)]).collect())
-        .collect();
-    Ok(PyArray2::from_vec2(py, &rows)?)
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        let j = LegGeometry::of(&cfg.robot).jacobian(vec_of::<3>(py, &q, "q")?);
+        let rows: Vec<Vec<f64>> = (0..3)
+            .map(|r| (0..3).map(|c| j[(r, c)]).collect())
+            .collect();
+        Ok(PyArray2::from_vec2(py, &rows)?)
+    })
 }
 
 /// Closed-form inverse kinematics on `branch` ("down" or "up"), checked against the config's
@@ -73,28 +77,30 @@ fn leg_inverse_kinematics<'py>(
     branch: &str,
     check_limits: bool,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let cfg = parse(py, config_toml)?;
-    let branch = match branch {
-        "down" => KneeBranch::Down,
-        "up" => KneeBranch::Up,
-        other => {
-            return Err(raise(
-                py,
-                "ConfigError",
-                format!("knee branch {other:?}: must be \"down\" or \"up\""),
-                &[],
-            ))
-        }
-    };
-    let t = vec_of::<3>(py, &target, "target")?;
-    let q = LegGeometry::of(&cfg.robot)
-        .inverse(
-            Vector3::from(t),
-            branch,
-            check_limits.then_some(&cfg.robot.joint_limits),
-        )
-        .map_err(|e| analysis_error(py, e))?;
-    Ok(PyArray1::from_slice(py, &q))
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        let branch = match branch {
+            "down" => KneeBranch::Down,
+            "up" => KneeBranch::Up,
+            other => {
+                return Err(raise(
+                    py,
+                    "ConfigError",
+                    format!("knee branch {other:?}: must be \"down\" or \"up\""),
+                    &[],
+                ))
+            }
+        };
+        let t = vec_of::<3>(py, &target, "target")?;
+        let q = LegGeometry::of(&cfg.robot)
+            .inverse(
+                Vector3::from(t),
+                branch,
+                check_limits.then_some(&cfg.robot.joint_limits),
+            )
+            .map_err(|e| analysis_error(py, e))?;
+        Ok(PyArray1::from_slice(py, &q))
+    })
 }
 
 /// Eq. 3.9 for any triangle: normal forces of feet at `feet_xy` (3x2) carrying `load_n`
@@ -106,20 +112,22 @@ fn split_normal_forces<'py>(
     cop_xy: PyReadonlyArray1<'py, f64>,
     load_n: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    if feet_xy.shape() != [3, 2] {
-        return Err(raise(
-            py,
-            "ShapeError",
-            format!("`feet_xy` has shape {:?}, expected (3, 2)", feet_xy.shape()),
-            &[],
-        ));
-    }
-    let f = feet_xy.as_array();
-    let feet = std::array::from_fn(|i| Vector2::new(f[(i, 0)], f[(i, 1)]));
-    let c = vec_of::<2>(py, &cop_xy, "cop_xy")?;
-    let forces =
-        normal_force_split(feet, Vector2::from(c), load_n).map_err(|e| analysis_error(py, e))?;
-    Ok(PyArray1::from_slice(py, &forces))
+    guard(py, || {
+        if feet_xy.shape() != [3, 2] {
+            return Err(raise(
+                py,
+                "ShapeError",
+                format!("`feet_xy` has shape {:?}, expected (3, 2)", feet_xy.shape()),
+                &[],
+            ));
+        }
+        let f = feet_xy.as_array();
+        let feet = std::array::from_fn(|i| Vector2::new(f[(i, 0)], f[(i, 1)]));
+        let c = vec_of::<2>(py, &cop_xy, "cop_xy")?;
+        let forces = normal_force_split(feet, Vector2::from(c), load_n)
+            .map_err(|e| analysis_error(py, e))?;
+        Ok(PyArray1::from_slice(py, &forces))
+    })
 }
 
 /// Three-leg stance statics at joint angles `q` (9), level platform at `base_height_m`
@@ -191,35 +199,37 @@ fn motor_feasibility<'py>(
     torque_nm: PyReadonlyArray1<'py, f64>,
     speed_rad_per_s: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = parse(py, config_toml)?;
-    let (t, tau, w) = (
-        time_secs.as_array(),
-        torque_nm.as_array(),
-        speed_rad_per_s.as_array(),
-    );
-    if tau.len() != t.len() || w.len() != t.len() {
-        return Err(raise(
-            py,
-            "ShapeError",
-            "time, torque and speed must have the same length".into(),
-            &[],
-        ));
-    }
-    let demand: Vec<Demand> = (0..t.len())
-        .map(|k| Demand {
-            time_secs: t[k],
-            torque_nm: tau[k],
-            speed_rad_per_s: w[k],
-        })
-        .collect();
-    let f = feasibility(&cfg.motor, &demand);
-    let d = PyDict::new(py);
-    d.set_item("margin_nm", PyArray1::from_vec(py, f.margin_nm))?;
-    d.set_item("worst_margin_nm", f.worst_margin_nm)?;
-    d.set_item("worst_time_secs", f.worst_time_secs)?;
-    d.set_item("feasible_fraction", f.feasible_fraction)?;
-    d.set_item("feasible", f.feasible)?;
-    Ok(d)
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        let (t, tau, w) = (
+            time_secs.as_array(),
+            torque_nm.as_array(),
+            speed_rad_per_s.as_array(),
+        );
+        if tau.len() != t.len() || w.len() != t.len() {
+            return Err(raise(
+                py,
+                "ShapeError",
+                "time, torque and speed must have the same length".into(),
+                &[],
+            ));
+        }
+        let demand: Vec<Demand> = (0..t.len())
+            .map(|k| Demand {
+                time_secs: t[k],
+                torque_nm: tau[k],
+                speed_rad_per_s: w[k],
+            })
+            .collect();
+        let f = feasibility(&cfg.motor, &demand);
+        let d = PyDict::new(py);
+        d.set_item("margin_nm", PyArray1::from_vec(py, f.margin_nm))?;
+        d.set_item("worst_margin_nm", f.worst_margin_nm)?;
+        d.set_item("worst_time_secs", f.worst_time_secs)?;
+        d.set_item("feasible_fraction", f.feasible_fraction)?;
+        d.set_item("feasible", f.feasible)?;
+        Ok(d)
+    })
 }
 
 /// Two-leg stance on all feet but `lifted_leg` at joint angles `q` (joints held): the
@@ -232,32 +242,34 @@ fn two_leg_tipping<'py>(
     lifted_leg: usize,
     tilts_rad: Vec<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = parse(py, config_toml)?;
-    if lifted_leg > 2 {
-        return Err(raise(
-            py,
-            "ConfigError",
-            format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
-            &[],
-        ));
-    }
-    let model = RobotModel::new(&cfg.robot);
-    let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
-    let (p, phi0) = two_leg_stance(
-        &model,
-        &q,
-        lifted_leg,
-        cfg.sim.gravity_m_per_s2,
-        &[[0.0; 3]; NUM_LINKS],
-    );
-    let times = py.detach(|| p.tip_times(phi0, &tilts_rad));
-    let d = PyDict::new(py);
-    d.set_item("phi0_rad", phi0)?;
-    d.set_item("com_distance_m", p.com_distance_m)?;
-    d.set_item("inertia_com_kg_m2", p.inertia_com_kg_m2)?;
-    d.set_item("mass_kg", p.mass_kg)?;
-    d.set_item("tip_times_secs", times)?;
-    Ok(d)
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        if lifted_leg > 2 {
+            return Err(raise(
+                py,
+                "ConfigError",
+                format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
+                &[],
+            ));
+        }
+        let model = RobotModel::new(&cfg.robot);
+        let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
+        let (p, phi0) = two_leg_stance(
+            &model,
+            &q,
+            lifted_leg,
+            cfg.sim.gravity_m_per_s2,
+            &[[0.0; 3]; NUM_LINKS],
+        );
+        let times = py.detach(|| p.tip_times(phi0, &tilts_rad));
+        let d = PyDict::new(py);
+        d.set_item("phi0_rad", phi0)?;
+        d.set_item("com_distance_m", p.com_distance_m)?;
+        d.set_item("inertia_com_kg_m2", p.inertia_com_kg_m2)?;
+        d.set_item("mass_kg", p.mass_kg)?;
+        d.set_item("tip_times_secs", times)?;
+        Ok(d)
+    })
 }
 
 /// Integrates the two-leg pendulum of `two_leg_tipping` (same config, pose and lifted leg)
@@ -284,48 +296,50 @@ fn two_leg_simulate<'py>(
     Bound<'py, PyArray1<f64>>,
     f64,
 )> {
-    let cfg = parse(py, config_toml)?;
-    if lifted_leg > 2 {
-        return Err(raise(
-            py,
-            "ConfigError",
-            format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
-            &[],
-        ));
-    }
-    if !(dt_secs > 0.0 && duration_secs >= 0.0 && duration_secs / dt_secs < 1e8) {
-        return Err(raise(
-            py,
-            "ConfigError",
-            "need dt_secs > 0 and at most 1e8 steps".into(),
-            &[],
-        ));
-    }
-    let model = RobotModel::new(&cfg.robot);
-    let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
-    let (p, _) = two_leg_stance(
-        &model,
-        &q,
-        lifted_leg,
-        cfg.sim.gravity_m_per_s2,
-        &[[0.0; 3]; NUM_LINKS],
-    );
-    let lever = p.com_distance_m;
-    let traj = py.detach(|| {
-        p.simulate(phi0_rad, phi_dot0, duration_secs, dt_secs, |t| {
-            if t < pulse_secs {
-                pulse_force_n * lever
-            } else {
-                0.0
-            }
-        })
-    });
-    Ok((
-        PyArray1::from_vec(py, traj.time_secs),
-        PyArray1::from_vec(py, traj.phi_rad),
-        PyArray1::from_vec(py, traj.phi_dot_rad_per_s),
-        traj.max_error_estimate_rad,
-    ))
+    guard(py, || {
+        let cfg = parse(py, config_toml)?;
+        if lifted_leg > 2 {
+            return Err(raise(
+                py,
+                "ConfigError",
+                format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
+                &[],
+            ));
+        }
+        if !(dt_secs > 0.0 && duration_secs >= 0.0 && duration_secs / dt_secs < 1e8) {
+            return Err(raise(
+                py,
+                "ConfigError",
+                "need dt_secs > 0 and at most 1e8 steps".into(),
+                &[],
+            ));
+        }
+        let model = RobotModel::new(&cfg.robot);
+        let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
+        let (p, _) = two_leg_stance(
+            &model,
+            &q,
+            lifted_leg,
+            cfg.sim.gravity_m_per_s2,
+            &[[0.0; 3]; NUM_LINKS],
+        );
+        let lever = p.com_distance_m;
+        let traj = py.detach(|| {
+            p.simulate(phi0_rad, phi_dot0, duration_secs, dt_secs, |t| {
+                if t < pulse_secs {
+                    pulse_force_n * lever
+                } else {
+                    0.0
+                }
+            })
+        });
+        Ok((
+            PyArray1::from_vec(py, traj.time_secs),
+            PyArray1::from_vec(py, traj.phi_rad),
+            PyArray1::from_vec(py, traj.phi_dot_rad_per_s),
+            traj.max_error_estimate_rad,
+        ))
+    })
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -224,14 +224,10 @@ impl NativeVecEnv {
                     &[],
                 ));
             }
-            let owned;
-            let flat: &[f32] = match actions.as_slice() {
-                Ok(s) => s,
-                Err(_) => {
-                    owned = actions.as_array().iter().copied().collect::<Vec<f32>>();
-                    &owned
-                }
-            };
+            // Copied while holding the GIL: with the GIL released, another Python thread
+            // could write into the caller's array between the core's checks and its use.
+            let owned: Vec<f32> = actions.as_array().iter().copied().collect();
+            let flat: &[f32] = &owned;
             let b: VecBuffers = self.with_inner(py, |vec| {
                 vec.step(flat)?;
                 Ok(vec.buffers().clone())
@@ -262,8 +258,11 @@ impl NativeVecEnv {
                 &[],
             ));
         }
-        self.num_threads = num_threads;
-        self.with_inner(py, |vec| vec.set_num_threads(Some(num_threads)))
+        guard(py, || {
+            self.with_inner(py, |vec| vec.set_num_threads(Some(num_threads)))?;
+            self.num_threads = num_threads;
+            Ok(())
+        })
     }
 }
 

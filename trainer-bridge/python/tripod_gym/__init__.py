@@ -23,7 +23,9 @@ from .errors import (
     InternalError,
     NonFiniteActionError,
     ResetNeeded,
+    SeedError,
     ShapeError,
+    AnalysisError,
     TripodError,
     TripodIOError,
 )
@@ -86,6 +88,8 @@ __all__ = [
     "ActionOutOfRangeError",
     "ShapeError",
     "ResetNeeded",
+    "SeedError",
+    "AnalysisError",
     "TripodIOError",
     "InternalError",
 ]

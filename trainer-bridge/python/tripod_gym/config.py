@@ -12,13 +12,16 @@ section dicts, single-field keywords. The core validates the result; a bad value
 
 from __future__ import annotations
 
+import copy
 import os
 import tomllib
 from functools import lru_cache
 from typing import Any, Mapping
 
+import numpy as np
+
 from . import _native
-from .errors import ConfigError
+from .errors import ConfigError, TripodIOError
 
 __all__ = ["build_config", "default_config", "field_names", "leaf_paths", "SECTIONS"]
 
@@ -35,14 +38,18 @@ SECTIONS = (
 
 
 @lru_cache(maxsize=1)
-def default_config() -> dict[str, Any]:
-    """The default config as a nested dict (a fresh parse each call would be mutable)."""
+def _default_tree() -> dict[str, Any]:
     return tomllib.loads(_native.default_config_toml())
+
+
+def default_config() -> dict[str, Any]:
+    """The default config as a nested dict (a fresh copy: changing it changes nothing)."""
+    return copy.deepcopy(_default_tree())
 
 
 def leaf_paths(table: Mapping[str, Any] | None = None) -> list[tuple[str, ...]]:
     """Paths of every leaf of the (default) config tree."""
-    table = default_config() if table is None else table
+    table = _default_tree() if table is None else table
     out: list[tuple[str, ...]] = []
     for key, value in table.items():
         if isinstance(value, dict):
@@ -72,7 +79,7 @@ def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]
 def _place(flat_name: str, value: Any, into: dict[str, Any]) -> None:
     """Puts `value` at the path that `flat_name` denotes, walking the default tree so that
     names with underscores resolve unambiguously (longest matching sub-table first)."""
-    table: Mapping[str, Any] = default_config()
+    table: Mapping[str, Any] = _default_tree()
     target = into
     rest = flat_name
     while True:
@@ -93,17 +100,39 @@ def _place(flat_name: str, value: Any, into: dict[str, Any]) -> None:
             return
 
 
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays (anywhere in nested dicts and lists) to Python values."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return value
+
+
 def _load(config: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, Any]:
+    """A partial config table from a dict, a TOML file path or a TOML string. Files are read
+    as written (not expanded to the full config), so keywords and presets still apply over
+    them."""
     if isinstance(config, Mapping):
-        return _deep_merge({}, config)
+        return _deep_merge({}, _plain(config))
     text = os.fspath(config)
-    if "\n" in text or "=" in text:
+    is_path = isinstance(config, os.PathLike) or (
+        "\n" not in text and (os.path.exists(text) or text.endswith(".toml"))
+    )
+    if not is_path:
         try:
             return tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"could not parse config TOML: {e}") from e
-    # A file path: the core reads it, so errors name the file.
-    return tomllib.loads(_native.load_config_file(text))
+    try:
+        with open(text, "rb") as f:
+            return tomllib.load(f)
+    except OSError as e:
+        raise TripodIOError(f"could not access {text}: {e}", path=text) from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"could not parse config {text}: {e}", origin=text) from e
 
 
 def build_config(
@@ -122,10 +151,11 @@ def build_config(
         # `task={...}` is the [task] section (the keyword doubles as the task's name).
         kwargs = {"task": task, **kwargs}
         task = None
-    if task is not None:
-        merged["task"] = {"kind": task}
     if config is not None:
         _deep_merge(merged, _load(config))
+    if task is not None:
+        # The task named by the env class or argument wins over a file's.
+        merged.setdefault("task", {})["kind"] = task
     sections = {k: kwargs.pop(k) for k in list(kwargs) if k in SECTIONS or k == "action_bounds"}
     for key, value in sections.items():
         if key == "action_bounds":
@@ -136,7 +166,7 @@ def build_config(
                 field=key,
             )
         else:
-            _deep_merge(merged.setdefault(key, {}), value)
+            _deep_merge(merged.setdefault(key, {}), _plain(value))
     for name, value in kwargs.items():
         section = next((s for s in SECTIONS if name.startswith(s + "_")), None)
         if section is None:
@@ -151,7 +181,27 @@ def build_config(
             )
         if value is None:
             continue
-        if hasattr(value, "tolist"):  # numpy scalars and arrays
-            value = value.tolist()
-        _place(name, value, merged)
+        _place(name, _plain(value), merged)
     return _native.normalize_config(merged)
+
+
+SEED_LIMIT = 2**64
+
+
+def check_seed(seed: Any, what: str = "seed") -> int:
+    """`seed` as an int in [0, 2**64), or :class:`SeedError`."""
+    from .errors import SeedError
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise SeedError(f"{what} must be an integer, got {type(seed).__name__}")
+    if not 0 <= int(seed) < SEED_LIMIT:
+        raise SeedError(f"{what} = {seed} outside [0, 2**64)")
+    return int(seed)
+
+
+def check_count(value: Any, what: str) -> int:
+    """A positive integer count, or :class:`ConfigError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"invalid config: `{what}` = {value!r}: must be an integer >= 1",
+                          field=what)
+    return int(value)

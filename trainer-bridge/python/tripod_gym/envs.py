@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
-from .config import build_config
-from .errors import ActionDtypeError, ActionShapeError, TripodError
+from .config import build_config, check_seed
+from .errors import ActionDtypeError, ActionShapeError, ConfigError
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
 
@@ -144,7 +144,7 @@ class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         **kwargs: Any,
     ) -> None:
         if render_mode is not None:
-            raise TripodError(f"render_mode {render_mode!r} is not supported (only None)")
+            raise ConfigError(f"render_mode {render_mode!r} is not supported (only None)")
         self.render_mode = render_mode
         self._init_args = {"task": task, "config": config, **kwargs}
         if isinstance(task, dict) and self.task_kind:
@@ -174,9 +174,12 @@ class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        super().reset(seed=seed)
+        # Check everything before any state changes (a refused reset changes nothing).
         if options:
-            raise TripodError(f"unknown reset options {sorted(options)}: none are supported")
+            raise ConfigError(f"unknown reset options {sorted(options)}: none are supported")
+        if seed is not None:
+            seed = check_seed(seed)
+        super().reset(seed=seed)
         native_seed = seed
         if seed is None and not self._seeded:
             # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.

@@ -23,6 +23,7 @@ __all__ = [
     "TripodIOError",
     "InternalError",
     "AnalysisError",
+    "SeedError",
 ]
 
 
@@ -86,3 +87,7 @@ class InternalError(TripodError, RuntimeError):
 class AnalysisError(TripodError, ValueError):
     """An analytic model has no solution for the input (unreachable foot target, joint
     limit, centre of pressure outside the support triangle, degenerate support)."""
+
+
+class SeedError(TripodError, ValueError):
+    """A seed that is not an integer in [0, 2**64)."""

@@ -21,16 +21,19 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from . import _native
-from .config import build_config
+from .config import build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, info_keys
-from .errors import TripodError
+from .errors import ConfigError, TripodError
 
 __all__ = ["TripodVecEnv"]
 
 
 class _SubEnvView:
-    """What ``get_attr``/``set_attr``/``env_method`` see of env `index`: the attributes a
-    single :class:`tripod_gym.TripodEnv` would have, plus anything set with ``set_attr``."""
+    """What ``get_attr``/``set_attr``/``env_method`` see of env `index`: the static
+    attributes of a single :class:`tripod_gym.TripodEnv` (``render_mode``, ``spec``, spaces,
+    ``metadata``, ``task``, ``config``, ``config_toml``, ``reward_terms``), the wrapper
+    accessors, plus anything set with ``set_attr``. Per-episode state is in the infos
+    (``full_info=True``)."""
 
     def __init__(self, parent: TripodVecEnv, index: int) -> None:
         self._parent = parent
@@ -86,6 +89,9 @@ class TripodVecEnv(VecEnv):
         full_info: bool = False,
         **kwargs: Any,
     ) -> None:
+        check_count(num_envs, "num_envs")
+        if num_threads is not None:
+            check_count(num_threads, "num_threads")
         self._init_args = dict(num_envs=num_envs, task=task, config=config,
                                num_threads=num_threads, full_info=full_info, **kwargs)
         self._setup(build_config(task, config, **kwargs), int(num_envs), num_threads, full_info)
@@ -113,21 +119,26 @@ class TripodVecEnv(VecEnv):
         super().__init__(num_envs, obs_space, act_space)
         self.metadata = metadata
         self._actions: NDArray[np.float32] | None = None
-        self._seeded = False
+        self._env_seeded = np.zeros(num_envs, np.bool_)
 
     # -- core API ---------------------------------------------------------------------------
 
     def reset(self) -> VecEnvObs:
         if any(self._options):
-            raise TripodError(f"unknown reset options {self._options[0]}: none are supported")
-        seeds: list[int] | None = None
-        if any(s is not None for s in self._seeds):
-            rng = np.random.default_rng()
-            seeds = [int(rng.integers(0, 2**63 - 1)) if s is None else int(s) for s in self._seeds]
-        elif not self._seeded:
-            seeds = [int(s) for s in np.random.default_rng().integers(0, 2**63 - 1, self.num_envs)]
-        self._seeded = True
-        obs, diag = self._native.reset(None, seeds, None)
+            raise ConfigError(f"unknown reset options {self._options[0]}: none are supported")
+        # An env without a seed continues its generator once seeded; before that it draws
+        # fresh entropy (as a single TripodEnv does).
+        per_env = [None if s is None else check_seed(s, f"seed[{i}]")
+                   for i, s in enumerate(self._seeds)]
+        fresh = np.random.default_rng()
+        per_env = [int(fresh.integers(0, 2**63 - 1)) if s is None and not self._env_seeded[i]
+                   else s for i, s in enumerate(per_env)]
+        explicit = np.array([s is not None for s in per_env])
+        if explicit.any():
+            obs, _ = self._native.reset(None, [0 if s is None else s for s in per_env], explicit)
+        if (~explicit).any():
+            obs, _ = self._native.reset(None, None, ~explicit)
+        self._env_seeded[:] = True
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
@@ -152,11 +163,13 @@ class TripodVecEnv(VecEnv):
             ]
         else:
             infos = [{} for _ in range(self.num_envs)]
+        time_limit = (truncated & ~terminated).tolist()
+        for info, flag in zip(infos, time_limit):
+            info["TimeLimit.truncated"] = flag  # on every step, as DummyVecEnv does
         for i in np.flatnonzero(dones):
             info = infos[i]
             assert final_obs is not None
             info["terminal_observation"] = final_obs[i].copy()
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             info["physics_fault"] = bool(fault[i])
         return obs, rewards, dones, infos
 

@@ -52,6 +52,16 @@ def _eval_kwargs(text: Any) -> Any:
     return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
 
 
+def _parse_value(text: str) -> Any:
+    """A --set value as TOML would read it (1e-3, true, [0.1, 0.2], "walk"), else the text."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
 def export_policy_npz(model: Any, vecnorm: Any, path: Path) -> None:
     """Writes the deterministic actor as plain arrays: ``layer{k}_weight``/``_bias`` of the
     MLP (tanh/ReLU named in ``activation``), the observation normalisation (``obs_mean``,
@@ -156,7 +166,7 @@ def train(args: argparse.Namespace) -> Path:
     run = Path(args.out) / f"{args.task}-{args.algo}-{stamp}" if args.run_dir is None else Path(args.run_dir)
     run.mkdir(parents=True, exist_ok=True)
     overrides = dict(kv.split("=", 1) for kv in args.set or [])
-    parsed = {k: yaml.safe_load(v) for k, v in overrides.items()}
+    parsed = {k: _parse_value(v) for k, v in overrides.items()}
     config_toml = build_config(args.task, args.config, **parsed)
     (run / "config.toml").write_text(config_toml)
     used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,

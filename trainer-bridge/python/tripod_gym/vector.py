@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from . import _native
-from .config import build_config
+from .config import build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, info_keys
 from .errors import ConfigError, ShapeError, TripodError
 
@@ -59,7 +59,7 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
         **kwargs: Any,
     ) -> None:
         if render_mode is not None:
-            raise TripodError(f"render_mode {render_mode!r} is not supported (only None)")
+            raise ConfigError(f"render_mode {render_mode!r} is not supported (only None)")
         if isinstance(autoreset_mode, str):
             wanted = autoreset_mode.lower().replace("-", "").replace("_", "")
             match = [m for m in AutoresetMode if m.value.lower() == wanted]
@@ -69,14 +69,15 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
                     field="autoreset_mode",
                 )
             autoreset_mode = match[0]
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ShapeError(f"num_envs must be a positive integer, got {num_envs!r}")
+        check_count(num_envs, "num_envs")
         self._init_args = dict(
             num_envs=int(num_envs), task=task, config=config, autoreset_mode=autoreset_mode,
             num_threads=num_threads, **kwargs,
         )
         self.autoreset_mode = autoreset_mode
         self.render_mode = render_mode
+        if num_threads is not None:
+            check_count(num_threads, "num_threads")
         self._setup(build_config(task, config, **kwargs), int(num_envs), num_threads)
 
     def _setup(self, config_toml: str, num_envs: int, num_threads: int | None) -> None:
@@ -84,6 +85,7 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
             config_toml, num_envs, _MODES[self.autoreset_mode], num_threads
         )
         self.num_envs = num_envs
+        self._env_seeded = np.zeros(num_envs, np.bool_)
         self.config_toml: str = self._native.config_toml
         self.config: dict[str, Any] = tomllib.loads(self.config_toml)
         self.task: str = self.config["task"]["kind"]
@@ -130,7 +132,7 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
-            raise TripodError(f"unknown reset options {sorted(options)}: only reset_mask")
+            raise ConfigError(f"unknown reset options {sorted(options)}: only reset_mask")
         if mask is not None:
             if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
                 raise ShapeError("options['reset_mask'] must be a numpy bool array")
@@ -140,30 +142,36 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
                 )
             if not mask.any():
                 raise ShapeError("options['reset_mask'] must have at least one True entry")
-        base: int | None = None
-        seeds: list[int] | None = None
-        if isinstance(seed, (int, np.integer)):
-            base = int(seed)
-        elif seed is not None:
-            seed_list = list(seed)
-            if len(seed_list) != self.num_envs:
-                raise ShapeError(
-                    f"got {len(seed_list)} seeds for {self.num_envs} envs"
-                )
-            if any(s is None for s in seed_list):
-                # Entries of None draw fresh entropy, as a single env's reset(seed=None) does
-                # when it was never seeded.
-                rng = np.random.default_rng()
-                seed_list = [int(rng.integers(0, 2**63 - 1)) if s is None else int(s) for s in seed_list]
-            seeds = [int(s) for s in seed_list]  # type: ignore[arg-type]
-        elif not getattr(self, "_seeded", False):
-            seeds = [int(s) for s in np.random.default_rng().integers(0, 2**63 - 1, self.num_envs)]
-        self._seeded = True
-        obs, diag = self._native.reset(base, seeds, mask)
         n = self.num_envs
-        m = np.ones(n, np.bool_) if mask is None else mask.copy()
+        selected = np.ones(n, np.bool_) if mask is None else mask.copy()
+        # Per env: an explicit seed, or None. None continues the env's generator once it has
+        # been seeded, and draws fresh entropy before that (as TripodEnv.reset does).
+        if seed is None:
+            per_env: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            first = check_seed(seed)
+            per_env = [check_seed(first + i, f"seed + {i}") for i in range(n)]
+        else:
+            per_env = list(seed)
+            if len(per_env) != n:
+                raise ShapeError(f"got {len(per_env)} seeds for {n} envs")
+            per_env = [None if s is None else check_seed(s, f"seed[{i}]")
+                       for i, s in enumerate(per_env)]
+        fresh = np.random.default_rng()
+        for i in range(n):
+            if per_env[i] is None and selected[i] and not self._env_seeded[i]:
+                per_env[i] = int(fresh.integers(0, 2**63 - 1))
+        explicit = selected & np.array([s is not None for s in per_env])
+        carry_on = selected & ~explicit
+        if explicit.any():
+            seeds = [0 if s is None else s for s in per_env]
+            obs, diag = self._native.reset(None, seeds, explicit)
+        if carry_on.any():
+            obs, diag = self._native.reset(None, None, carry_on)
+        self._env_seeded |= selected
         infos = self._infos(
-            np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_), m
+            np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_),
+            selected,
         )
         return obs, infos
 
@@ -208,14 +216,20 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
 
 def make_stand(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Stand-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task="stand", **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("stand", kwargs), **kwargs)
 
 
 def make_walk(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Walk-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task="walk", **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("walk", kwargs), **kwargs)
 
 
 def make_lift_leg(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/LiftLeg-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task="lift-leg", **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("lift-leg", kwargs), **kwargs)
+
+
+def _task(kind: str, kwargs: dict[str, Any]) -> Any:
+    """The registered task, merged into a `task={...}` section dict if one was given."""
+    section = kwargs.pop("task", None)
+    return {**section, "kind": kind} if isinstance(section, dict) else kind
