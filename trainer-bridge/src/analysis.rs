@@ -290,12 +290,7 @@ fn two_leg_simulate<'py>(
     dt_secs: f64,
     pulse_force_n: f64,
     pulse_secs: f64,
-) -> PyResult<(
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    f64,
-)> {
+) -> PyResult<Trajectory<'py>> {
     guard(py, || {
         let cfg = parse(py, config_toml)?;
         if lifted_leg > 2 {
@@ -341,6 +336,14 @@ fn two_leg_simulate<'py>(
         ))
     })
 }
+
+/// `(time, phi, phi_dot, error_estimate)` of a pendulum run.
+type Trajectory<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    f64,
+);
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(two_leg_simulate, m)?)?;
