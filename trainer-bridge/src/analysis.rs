@@ -232,6 +232,32 @@ fn motor_feasibility<'py>(
     })
 }
 
+/// The two-leg pendulum of the config's robot at joint angles `q` without `lifted_leg`
+/// (joints held, no extra inertia), and its initial angle.
+fn pendulum_of(
+    py: Python<'_>,
+    cfg: &tripod_env::EnvConfig,
+    q: &PyReadonlyArray1<'_, f64>,
+    lifted_leg: usize,
+) -> PyResult<(tripod_env::analysis::pendulum::RollingPendulum, f64)> {
+    if lifted_leg > 2 {
+        return Err(raise(
+            py,
+            "ConfigError",
+            format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
+            &[],
+        ));
+    }
+    let q = vec_of::<NUM_JOINTS>(py, q, "q")?;
+    Ok(two_leg_stance(
+        &RobotModel::new(&cfg.robot),
+        &q,
+        lifted_leg,
+        cfg.sim.gravity_m_per_s2,
+        &[[0.0; 3]; NUM_LINKS],
+    ))
+}
+
 /// Two-leg stance on all feet but `lifted_leg` at joint angles `q` (joints held): the
 /// pendulum's parameters and the times to tilt by each of `tilts_rad` from rest.
 #[pyfunction]
@@ -244,23 +270,7 @@ fn two_leg_tipping<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     guard(py, || {
         let cfg = parse(py, config_toml)?;
-        if lifted_leg > 2 {
-            return Err(raise(
-                py,
-                "ConfigError",
-                format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
-                &[],
-            ));
-        }
-        let model = RobotModel::new(&cfg.robot);
-        let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
-        let (p, phi0) = two_leg_stance(
-            &model,
-            &q,
-            lifted_leg,
-            cfg.sim.gravity_m_per_s2,
-            &[[0.0; 3]; NUM_LINKS],
-        );
+        let (p, phi0) = pendulum_of(py, &cfg, &q, lifted_leg)?;
         let times = py.detach(|| p.tip_times(phi0, &tilts_rad));
         let d = PyDict::new(py);
         d.set_item("phi0_rad", phi0)?;
@@ -293,14 +303,6 @@ fn two_leg_simulate<'py>(
 ) -> PyResult<Trajectory<'py>> {
     guard(py, || {
         let cfg = parse(py, config_toml)?;
-        if lifted_leg > 2 {
-            return Err(raise(
-                py,
-                "ConfigError",
-                format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
-                &[],
-            ));
-        }
         if !(dt_secs > 0.0 && duration_secs >= 0.0 && duration_secs / dt_secs < 1e8) {
             return Err(raise(
                 py,
@@ -309,15 +311,7 @@ fn two_leg_simulate<'py>(
                 &[],
             ));
         }
-        let model = RobotModel::new(&cfg.robot);
-        let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
-        let (p, _) = two_leg_stance(
-            &model,
-            &q,
-            lifted_leg,
-            cfg.sim.gravity_m_per_s2,
-            &[[0.0; 3]; NUM_LINKS],
-        );
+        let (p, _) = pendulum_of(py, &cfg, &q, lifted_leg)?;
         let lever = p.com_distance_m;
         let traj = py.detach(|| {
             p.simulate(phi0_rad, phi_dot0, duration_secs, dt_secs, |t| {

@@ -4,7 +4,7 @@
 use std::sync::Mutex;
 use std::time::Instant;
 
-use numpy::ndarray::{Array1, Array2};
+use numpy::ndarray::Array2;
 use numpy::PyUntypedArrayMethods;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -87,12 +87,13 @@ impl NativeVecEnv {
         .map_err(|e| to_py(py, e))
     }
 
-    fn array2<'py, T: numpy::Element + Copy>(
+    /// Moves a row-major buffer into a `rows x cols` numpy array (no second copy).
+    fn array2<'py, T: numpy::Element>(
         py: Python<'py>,
-        data: &[T],
+        data: Vec<T>,
         cols: usize,
     ) -> Bound<'py, PyArray2<T>> {
-        Array2::from_shape_vec((data.len() / cols.max(1), cols), data.to_vec())
+        Array2::from_shape_vec((data.len() / cols.max(1), cols), data)
             .expect("buffer is rows x cols")
             .into_pyarray(py)
     }
@@ -195,8 +196,8 @@ impl NativeVecEnv {
                 Ok((b.observations.clone(), b.info.clone()))
             })?;
             Ok((
-                Self::array2(py, &obs, self.obs_dim),
-                Self::array2(py, &info, INFO_DIM),
+                Self::array2(py, obs, self.obs_dim),
+                Self::array2(py, info, INFO_DIM),
             ))
         })
     }
@@ -234,16 +235,16 @@ impl NativeVecEnv {
             })?;
             let any_final = b.has_final.iter().any(|&f| f);
             Ok((
-                Self::array2(py, &b.observations, self.obs_dim),
+                Self::array2(py, b.observations, self.obs_dim),
                 PyArray1::from_vec(py, b.rewards),
                 PyArray1::from_vec(py, b.terminated),
                 PyArray1::from_vec(py, b.truncated),
                 PyArray1::from_vec(py, b.physics_fault),
-                Self::array2(py, &b.reward_terms, self.reward_terms.len()),
-                Self::array2(py, &b.info, INFO_DIM),
-                Array1::from_vec(b.has_final).into_pyarray(py),
-                any_final.then(|| Self::array2(py, &b.final_observations, self.obs_dim)),
-                any_final.then(|| Self::array2(py, &b.final_info, INFO_DIM)),
+                Self::array2(py, b.reward_terms, self.reward_terms.len()),
+                Self::array2(py, b.info, INFO_DIM),
+                PyArray1::from_vec(py, b.has_final),
+                any_final.then(|| Self::array2(py, b.final_observations, self.obs_dim)),
+                any_final.then(|| Self::array2(py, b.final_info, INFO_DIM)),
             ))
         })
     }

@@ -34,6 +34,15 @@ def _f64(x: ArrayLike) -> NDArray[np.float64]:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
+def _joint_angles(q: ArrayLike | None, cfg_toml: str) -> NDArray[np.float64]:
+    """`q` (9), or the config's nominal pose on all three legs."""
+    if q is not None:
+        return _f64(q)
+    import tomllib
+
+    return np.tile(tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"], 3).astype(np.float64)
+
+
 def leg_forward_kinematics(q: ArrayLike, **config: Any) -> NDArray[np.float64]:
     """Eq. 3.4: foot position (m) in the leg's mount frame for (yaw, pitch, knee) in rad."""
     return _native.leg_forward_kinematics(build_config(**config), _f64(q))
@@ -73,11 +82,7 @@ def stance_statics(
     pose (eqs. 3.5, 3.9, 3.81-3.87, with the legs' own weight), under an optional external
     force (fig. 4.7). Arrays in the result are numpy arrays."""
     cfg_toml = build_config(**config)
-    if q is None:
-        import tomllib
-
-        nominal = tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"]
-        q = np.tile(nominal, 3)
+    q = _joint_angles(q, cfg_toml)
     out = _native.stance_statics(
         cfg_toml, _f64(q), base_height_m, float(yaw_rad),
         None if external_force_n is None else _f64(external_force_n),
@@ -101,10 +106,7 @@ def two_leg_tipping(
     """Two-leg stance with joints held (eqs. 3.15-3.18 at fixed length, rolling feet): the
     pendulum's angle, length and inertia, and the times (s) to tilt by each of `tilts_rad`."""
     cfg_toml = build_config(**config)
-    if q is None:
-        import tomllib
-
-        q = np.tile(tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"], 3)
+    q = _joint_angles(q, cfg_toml)
     return _native.two_leg_tipping(cfg_toml, _f64(q), int(lifted_leg),
                                    [float(t) for t in np.atleast_1d(tilts_rad)])
 
@@ -125,10 +127,7 @@ def two_leg_simulate(
     (fig. 4.9). Returns ``time_secs``, ``phi_rad``, ``phi_dot_rad_per_s`` and
     ``error_estimate_rad``; stops once the robot lies flat (``|phi| > pi/2``)."""
     cfg_toml = build_config(**config)
-    if q is None:
-        import tomllib
-
-        q = np.tile(tomllib.loads(cfg_toml)["robot"]["nominal_pose_rad"], 3)
+    q = _joint_angles(q, cfg_toml)
     t, phi, w, err = _native.two_leg_simulate(cfg_toml, _f64(q), int(lifted_leg), float(phi0_rad),
                                               float(phi_dot0), float(duration_secs),
                                               float(dt_secs), float(pulse_force_n),

@@ -38,6 +38,18 @@ def info_keys(reward_terms: list[str]) -> list[str]:
     return [f"reward_{t}" for t in reward_terms] + [n for n, _ in INFO_FIELDS] + ["physics_fault"]
 
 
+def single_spaces(observation_dim: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """One env's observation and action spaces (float32; see TripodEnv's docs)."""
+    return (gym.spaces.Box(-np.inf, np.inf, (observation_dim,), np.float32),
+            gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32))
+
+
+def control_fps(config: dict[str, Any]) -> int:
+    """Control steps per second of a (parsed) config: the ``render_fps`` of every API."""
+    sim = config["sim"]
+    return round(1.0 / (sim["physics_dt_secs"] * sim["control_decimation"]))
+
+
 def _markdown_observation_table(task: str) -> str:
     rows = ["| index | name | unit |", "|---|---|---|"]
     for name, offset, size, unit in _native.observation_layout(task):
@@ -159,12 +171,8 @@ class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.task: str = self.config["task"]["kind"]
         self.reward_terms: list[str] = list(self._native.reward_terms)
         self._info_keys = info_keys(self.reward_terms)
-        dim = self._native.observation_dim
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
-        self.metadata = {**type(self).metadata, "render_fps": round(
-            1.0 / (self.config["sim"]["physics_dt_secs"] * self.config["sim"]["control_decimation"])
-        )}
+        self.observation_space, self.action_space = single_spaces(self._native.observation_dim)
+        self.metadata = {**type(self).metadata, "render_fps": control_fps(self.config)}
         self._seeded = False
 
     def _info(self, terms: Any, diag: Any, fault: bool) -> dict[str, Any]:

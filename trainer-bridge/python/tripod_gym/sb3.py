@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _native
 from .config import build_config, check_count, check_seed
-from .envs import NUM_JOINTS, as_action, info_keys
+from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, TripodError
 
 __all__ = ["TripodVecEnv"]
@@ -105,14 +105,8 @@ class TripodVecEnv(VecEnv):
         self.reward_terms: list[str] = list(self._native.reward_terms)
         self.full_info = full_info
         self._keys = info_keys(self.reward_terms)
-        dim = self._native.observation_dim
-        obs_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
-        act_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
-        sim = self.config["sim"]
-        metadata = {
-            "render_modes": [],
-            "render_fps": round(1.0 / (sim["physics_dt_secs"] * sim["control_decimation"])),
-        }
+        obs_space, act_space = single_spaces(self._native.observation_dim)
+        metadata = {"render_modes": [], "render_fps": control_fps(self.config)}
         # The base class reads `render_mode` through get_attr, so the views come first.
         self.observation_space, self.action_space, self.metadata = obs_space, act_space, metadata
         self._views = [_SubEnvView(self, i) for i in range(num_envs)]

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from . import _native
 from .config import build_config, check_count, check_seed
-from .envs import NUM_JOINTS, as_action, info_keys
+from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, ShapeError, TripodError
 
 __all__ = ["TripodVectorEnv"]
@@ -91,16 +91,15 @@ class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float
         self.task: str = self.config["task"]["kind"]
         self.reward_terms: list[str] = list(self._native.reward_terms)
         self._keys = info_keys(self.reward_terms)
-        dim = self._native.observation_dim
-        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
+        self.single_observation_space, self.single_action_space = single_spaces(
+            self._native.observation_dim
+        )
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        sim = self.config["sim"]
         self.metadata = {
             "autoreset_mode": self.autoreset_mode,
             "render_modes": [],
-            "render_fps": round(1.0 / (sim["physics_dt_secs"] * sim["control_decimation"])),
+            "render_fps": control_fps(self.config),
         }
 
     @property
