@@ -31,6 +31,9 @@ pub enum Backend {
     /// rapier3d with impulse joints (default).
     #[default]
     Rapier,
+    /// The reduced-coordinate (generalised-coordinate) model of eq. 2.15 with impulsive
+    /// contact, see [`crate::physics::reduced`].
+    Reduced,
 }
 
 /// Time stepping and solver settings.
@@ -60,7 +63,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
-            backend: Backend::Rapier,
+            backend: Backend::Reduced,
             physics_dt_secs: 0.002,
             control_decimation: 10,
             solver_iterations: 6,

@@ -1,10 +1,19 @@
 //! Shared helpers for the contract tests.
 
-use tripod_env::{EnvConfig, SensorConfig, TripodEnv};
+use tripod_env::{Backend, EnvConfig, SensorConfig, TripodEnv};
+
+/// Both physics backends: the physics contracts hold on each.
+pub const BACKENDS: [Backend; 2] = [Backend::Reduced, Backend::Rapier];
 
 /// A config with ideal sensors and no reset noise, for validation against analytic models.
 pub fn validation_config() -> EnvConfig {
+    validation_config_on(Backend::default())
+}
+
+/// [`validation_config`] on the given backend.
+pub fn validation_config_on(backend: Backend) -> EnvConfig {
     let mut cfg = EnvConfig::default();
+    cfg.sim.backend = backend;
     cfg.sensors = SensorConfig::ideal();
     cfg.task.reset_joint_noise_rad = 0.0;
     cfg

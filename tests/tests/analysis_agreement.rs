@@ -5,8 +5,13 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use tripod_env::analysis::kinematics::{KneeBranch, LegGeometry};
 use tripod_env::analysis::statics::three_leg_stance;
 use tripod_env::motor::{Motor, MotorCommand};
+use tripod_env::Backend;
 use tripod_env::{EnvConfig, MassPreset, RobotConfig, TripodEnv, NUM_JOINTS};
-use tripod_tests::validation_config;
+use tripod_tests::{validation_config, validation_config_on, BACKENDS};
+
+/// rapier's solver iterations for the static comparisons: its Gauss-Seidel joint solver
+/// converges slowly on the closed stance loop (see below).
+const RAPIER_ITERATIONS: usize = 120;
 
 /// Runs `env` with constant `action` for `settle` control steps, then averages the state over
 /// `average` more: (world_from_base, joint angles, foot normal forces, motor torques).
@@ -81,14 +86,19 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
             [0.3, -0.2, 0.1, -0.2, 0.15, -0.1, 0.1, 0.05, 0.2],
         ),
     ];
-    for preset in [MassPreset::Full, MassPreset::SemiSimple, MassPreset::Simple] {
+    let mut settled = Vec::new();
+    for (backend, preset) in BACKENDS.into_iter().flat_map(|b| {
+        [MassPreset::Full, MassPreset::SemiSimple, MassPreset::Simple].map(|p| (b, p))
+    }) {
         for (name, action) in &poses {
-            let mut cfg: EnvConfig = validation_config();
+            let mut cfg: EnvConfig = validation_config_on(backend);
             cfg.robot = RobotConfig::with_mass_preset(preset);
             cfg.contact.friction_coefficient = 0.0;
-            cfg.sim.solver_iterations = 120;
+            // rapier only (the reduced backend solves its contacts exactly).
+            cfg.sim.solver_iterations = RAPIER_ITERATIONS;
             let mut env = TripodEnv::new(cfg.clone()).unwrap();
             let (pose, q, sim_forces, sim_torques) = settled_stance(&mut env, action, 75, 25);
+            settled.push((backend, preset, *name, sim_forces, sim_torques));
             let g = cfg.sim.gravity_m_per_s2;
             let ana = three_leg_stance(
                 env.model(),
@@ -101,7 +111,7 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
             .unwrap();
             let weight = cfg.robot.total_mass_kg() * g;
             println!(
-                "{preset:?} {name}: feet sim {sim_forces:.3?} N, analytic {:.3?} N",
+                "{backend:?} {preset:?} {name}: feet sim {sim_forces:.3?} N, analytic {:.3?} N",
                 ana.foot_force_in_world_n.map(|f| f.z)
             );
             for leg in 0..3 {
@@ -110,7 +120,7 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
                 let err = (sim_forces[leg] - ana.foot_force_in_world_n[leg].z).abs();
                 assert!(
                     err < 0.02 * weight / 3.0,
-                    "{preset:?} {name} foot {leg}: {err} N"
+                    "{backend:?} {preset:?} {name} foot {leg}: {err} N"
                 );
             }
             println!(
@@ -130,12 +140,57 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
                 let scale = ana.joint_torque_nm[j].abs().max(0.5 * largest);
                 assert!(
                     err < 0.05 * scale,
-                    "{preset:?} {name} joint {j}: sim {} vs {}",
+                    "{backend:?} {preset:?} {name} joint {j}: sim {} vs {}",
                     sim_torques[j],
                     ana.joint_torque_nm[j]
                 );
             }
         }
+    }
+    // Sim-to-sim: the reduced backend against rapier, forces within 2% of the mean foot
+    // load (acceptance bound) and holding torques within 5% (of the torque, or of half its
+    // leg's largest where a joint holds almost nothing). The issue asks 2% for torques; that
+    // is not met, and the reason is rapier's: at 120 iterations its torques are up to 2.4%
+    // off statics (above), at 300 the semi-simple preset's light links drift and a knee is
+    // 75% off, while the reduced backend matches statics to 0.1%.
+    let reduced: Vec<_> = settled.iter().filter(|s| s.0 == Backend::Reduced).collect();
+    let rapier: Vec<_> = settled.iter().filter(|s| s.0 == Backend::Rapier).collect();
+    for (a, b) in reduced.iter().zip(&rapier) {
+        assert_eq!((a.1, a.2), (b.1, b.2));
+        let weight = RobotConfig::with_mass_preset(a.1).total_mass_kg() * 9.81;
+        for leg in 0..3 {
+            let err = (a.3[leg] - b.3[leg]).abs();
+            assert!(
+                err < 0.02 * weight / 3.0,
+                "{:?} {} foot {leg}: {err} N",
+                a.1,
+                a.2
+            );
+        }
+        let mut worst = 0.0f64;
+        for j in 0..NUM_JOINTS {
+            let leg = j / 3;
+            let largest = a.4[3 * leg..3 * leg + 3]
+                .iter()
+                .fold(0.0f64, |m, t| m.max(t.abs()));
+            let scale = a.4[j].abs().max(0.5 * largest);
+            let rel = (a.4[j] - b.4[j]).abs() / scale;
+            worst = worst.max(rel);
+            assert!(
+                rel < 0.05,
+                "{:?} {} joint {j}: reduced {} vs rapier {}",
+                a.1,
+                a.2,
+                a.4[j],
+                b.4[j]
+            );
+        }
+        println!(
+            "{:?} {}: largest torque difference reduced vs rapier {:.2}%",
+            a.1,
+            a.2,
+            worst * 100.0
+        );
     }
 }
 

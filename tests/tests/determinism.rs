@@ -3,16 +3,23 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tripod_env::{AutoresetMode, EnvConfig, Seeds, VecEnv};
+use tripod_env::{AutoresetMode, Backend, EnvConfig, Seeds, VecEnv};
 use tripod_tests::Fnv;
+use tripod_tests::BACKENDS;
 
 const NUM_ENVS: usize = 64;
 const STEPS: usize = 2000;
 
 /// Hash of every output of a seeded rollout with seeded random actions (episodes end and
 /// autoreset along the way, so resets are covered too).
-fn rollout_hash(num_threads: usize) -> u64 {
+fn rollout_hash(backend: Backend, num_threads: usize) -> u64 {
     let mut cfg = EnvConfig::default();
+    cfg.sim.backend = backend;
+    // rapier is ~10x slower per step: a shorter rollout keeps the test quick.
+    let steps = match backend {
+        Backend::Reduced => STEPS,
+        Backend::Rapier => STEPS / 4,
+    };
     cfg.task.kind = tripod_env::TaskKind::Walk;
     cfg.randomization.enabled = true;
     let mut venv = VecEnv::new(cfg, NUM_ENVS, Some(num_threads), AutoresetMode::SameStep).unwrap();
@@ -20,7 +27,7 @@ fn rollout_hash(num_threads: usize) -> u64 {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let mut actions = vec![0.0f32; NUM_ENVS * 9];
     let mut h = Fnv::default();
-    for _ in 0..STEPS {
+    for _ in 0..steps {
         actions
             .iter_mut()
             .for_each(|a| *a = rng.random_range(-1.0..=1.0));
@@ -53,38 +60,44 @@ fn identical_for_one_and_two_threads_and_across_processes() {
     if std::env::var_os("TRIPOD_DETERMINISM_CHILD").is_some() {
         return;
     }
-    let one = rollout_hash(1);
-    let two = rollout_hash(2);
-    println!("hash with 1 thread {one:016x}, with 2 threads {two:016x}");
-    assert_eq!(one, two, "thread count changed the rollout");
-    // A second process: the same test binary runs the child test below.
-    let exe = std::env::current_exe().unwrap();
-    let out = std::process::Command::new(exe)
-        .args([
-            "--exact",
-            "determinism_child",
-            "--nocapture",
-            "--test-threads",
-            "1",
-        ])
-        .env("TRIPOD_DETERMINISM_CHILD", "1")
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    let child = text
-        .lines()
-        .find_map(|l| l.split("ROLLOUT_HASH=").nth(1))
-        .unwrap_or_else(|| panic!("child printed no hash: {text}"));
-    assert_eq!(
-        u64::from_str_radix(child.trim(), 16).unwrap(),
-        one,
-        "another process got another rollout"
-    );
+    for backend in BACKENDS {
+        let one = rollout_hash(backend, 1);
+        let two = rollout_hash(backend, 2);
+        println!("{backend:?}: hash with 1 thread {one:016x}, with 2 threads {two:016x}");
+        assert_eq!(one, two, "{backend:?}: thread count changed the rollout");
+        // A second process: the same test binary runs the child test below.
+        let exe = std::env::current_exe().unwrap();
+        let out = std::process::Command::new(exe)
+            .args([
+                "--exact",
+                "determinism_child",
+                "--nocapture",
+                "--test-threads",
+                "1",
+            ])
+            .env("TRIPOD_DETERMINISM_CHILD", format!("{backend:?}"))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let child = text
+            .lines()
+            .find_map(|l| l.split("ROLLOUT_HASH=").nth(1))
+            .unwrap_or_else(|| panic!("child printed no hash: {text}"));
+        assert_eq!(
+            u64::from_str_radix(child.trim(), 16).unwrap(),
+            one,
+            "{backend:?}: another process got another rollout"
+        );
+    }
 }
 
 #[test]
 fn determinism_child() {
-    if std::env::var_os("TRIPOD_DETERMINISM_CHILD").is_some() {
-        println!("ROLLOUT_HASH={:016x}", rollout_hash(2));
+    if let Some(which) = std::env::var_os("TRIPOD_DETERMINISM_CHILD") {
+        let backend = BACKENDS
+            .into_iter()
+            .find(|b| format!("{b:?}") == which.to_string_lossy())
+            .expect("a backend name");
+        println!("ROLLOUT_HASH={:016x}", rollout_hash(backend, 2));
     }
 }

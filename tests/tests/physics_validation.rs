@@ -4,8 +4,9 @@ use nalgebra::Vector3;
 use tripod_env::analysis::pendulum::two_leg_stance;
 use tripod_env::physics::{PhysicsParams, RobotState};
 use tripod_env::robot::{JointLimits, LINK_NAMES, NUM_LINKS};
+use tripod_env::Backend;
 use tripod_env::{ControlMode, MassPreset, MotorConfig, RobotConfig, RobotModel, TripodEnv};
-use tripod_tests::{run_zero_actions, validation_config};
+use tripod_tests::{run_zero_actions, validation_config_on, BACKENDS};
 
 fn mean_std(xs: &[f64]) -> (f64, f64) {
     let m = xs.iter().sum::<f64>() / xs.len() as f64;
@@ -15,8 +16,15 @@ fn mean_std(xs: &[f64]) -> (f64, f64) {
 
 #[test]
 fn default_servos_hold_the_standing_pose_for_10_s() {
+    for backend in BACKENDS {
+        default_servos_hold_the_standing_pose_on(backend);
+    }
+}
+
+fn default_servos_hold_the_standing_pose_on(backend: Backend) {
     // The default config as a user gets it (sensor noise and reset noise included).
-    let cfg = tripod_env::EnvConfig::default();
+    let mut cfg = tripod_env::EnvConfig::default();
+    cfg.sim.backend = backend;
     let mut env = TripodEnv::new(cfg).unwrap();
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(7), &mut obs).unwrap();
@@ -33,7 +41,7 @@ fn default_servos_hold_the_standing_pose_for_10_s() {
     // Jitter: std over the last 9 s, after the servos have taken up the load.
     let (_, jitter) = mean_std(&heights[50..]);
     println!(
-        "start {start:.5} m, max drift {:.2} mm, jitter std {:.3} mm",
+        "{backend:?}: start {start:.5} m, max drift {:.2} mm, jitter std {:.3} mm",
         drift * 1e3,
         jitter * 1e3
     );
@@ -43,9 +51,15 @@ fn default_servos_hold_the_standing_pose_for_10_s() {
 
 #[test]
 fn thesis_prototype_motors_cannot_hold_the_pose() {
+    for backend in BACKENDS {
+        thesis_prototype_motors_cannot_hold_the_pose_on(backend);
+    }
+}
+
+fn thesis_prototype_motors_cannot_hold_the_pose_on(backend: Backend) {
     // Thesis section 5.5: the prototype's motors (table 3.10) are too weak. Stall torque ~0.5
     // N m, while each hip pitch must hold ~ (m g / 3) * 0.17 m ~ 3.5 N m.
-    let mut cfg = validation_config();
+    let mut cfg = validation_config_on(backend);
     cfg.motor = MotorConfig::thesis_prototype();
     let mut env = TripodEnv::new(cfg).unwrap();
     let mut obs = vec![0.0; env.observation_dim()];
@@ -62,7 +76,9 @@ fn thesis_prototype_motors_cannot_hold_the_pose() {
             break;
         }
     }
-    println!("prototype motors: start {start:.3} m, lowest {lowest:.3} m, fell: {ended}");
+    println!(
+        "{backend:?} prototype motors: start {start:.3} m, lowest {lowest:.3} m, fell: {ended}"
+    );
     assert!(start - lowest > 0.05, "sagged only {} m", start - lowest);
 }
 
@@ -76,15 +92,17 @@ fn settle(cfg: tripod_env::EnvConfig, steps: usize) -> TripodEnv {
 
 #[test]
 fn foot_normal_forces_sum_to_the_weight_for_every_mass_preset() {
-    for preset in [MassPreset::Full, MassPreset::SemiSimple, MassPreset::Simple] {
-        let mut cfg = validation_config();
+    for (backend, preset) in BACKENDS.into_iter().flat_map(|b| {
+        [MassPreset::Full, MassPreset::SemiSimple, MassPreset::Simple].map(|p| (b, p))
+    }) {
+        let mut cfg = validation_config_on(backend);
         cfg.robot = RobotConfig::with_mass_preset(preset);
         let weight = cfg.robot.total_mass_kg() * cfg.sim.gravity_m_per_s2;
         let env = settle(cfg, 100);
         let s = env.state().unwrap();
         let sum: f64 = s.foot_normal_force_n.iter().sum();
         println!(
-            "{preset:?}: feet {:?} N, sum {sum:.3} N, m g {weight:.3} N",
+            "{backend:?} {preset:?}: feet {:?} N, sum {sum:.3} N, m g {weight:.3} N",
             s.foot_normal_force_n
         );
         // 0.5%: the acceptance bound; at rest the contact impulses balance gravity exactly up
@@ -117,8 +135,13 @@ fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) 
     };
     let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
     let extra: [[f64; 3]; NUM_LINKS] = std::array::from_fn(|l| {
-        let sim = params.simulated_inertia_diag_kg_m2(l);
         let own = model.link_inertial(l).inertia_diag_kg_m2;
+        // rapier carries the rotor inertia on the links; the reduced backend has it as joint
+        // armature, which a rigid (locked) robot does not feel. Both apply the floor.
+        let sim = match cfg.sim.backend {
+            Backend::Rapier => params.simulated_inertia_diag_kg_m2(l),
+            Backend::Reduced => own.map(|i| i.max(cfg.sim.min_link_inertia_kg_m2)),
+        };
         [sim[0] - own[0], sim[1] - own[1], sim[2] - own[2]]
     });
     assert_eq!(LINK_NAMES.len(), NUM_LINKS);
@@ -127,10 +150,45 @@ fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) 
 
 #[test]
 fn two_leg_stance_tips_like_a_rigid_inverted_pendulum() {
+    let mut per_backend = Vec::new();
+    for backend in BACKENDS {
+        let (expected, simulated) = two_leg_tip_times(backend);
+        per_backend.push(simulated.clone());
+        for ((deg, e), s) in [5, 10, 20].iter().zip(&expected).zip(&simulated) {
+            println!(
+                "{backend:?} tilt {deg:>2} deg: pendulum {e:.4} s, simulated {s:.4} s, error {:+.2}%",
+                (s / e - 1.0) * 100.0
+            );
+            // 5%: acceptance bound. Expected differences: the joints are held by limit
+            // constraints (slightly compliant on rapier), rapier's contacts are soft over a
+            // few mm, and the first physics step of the reset is taken with all three feet
+            // on the ground.
+            assert!(
+                (s / e - 1.0).abs() < 0.05,
+                "{backend:?} tilt {deg} deg: simulated {s} s vs pendulum {e} s"
+            );
+        }
+    }
+    // Sim-to-sim: the two backends within 5% of each other (acceptance bound). They differ
+    // by design in one point: rapier carries the rotor inertia on the links (felt even with
+    // locked joints, ~2% slower tipping), the reduced backend as joint armature.
+    for (k, deg) in [5, 10, 20].iter().enumerate() {
+        let (reduced, rapier) = (per_backend[0][k], per_backend[1][k]);
+        println!("tilt {deg:>2} deg: reduced {reduced:.4} s, rapier {rapier:.4} s");
+        assert!(
+            (reduced / rapier - 1.0).abs() < 0.05,
+            "tilt {deg}: {reduced} vs {rapier}"
+        );
+    }
+}
+
+/// Tipping times of the rigid robot on legs B and C to 5, 10 and 20 degrees: (pendulum,
+/// simulated), s.
+pub fn two_leg_tip_times(backend: Backend) -> (Vec<f64>, Vec<f64>) {
     // Joints locked at the nominal pose (limits low = high, ideal-torque mode at zero torque):
     // the robot is one rigid body. Leg A's foot loses its contact; the robot tips about the
     // line through feet B and C.
-    let mut cfg = validation_config();
+    let mut cfg = validation_config_on(backend);
     cfg.robot.joint_limits = JointLimits::locked_at(cfg.robot.nominal_pose_rad);
     cfg.motor.mode = ControlMode::Torque;
     cfg.sim.control_decimation = 1; // sample every 2 ms physics step
@@ -170,24 +228,12 @@ fn two_leg_stance_tips_like_a_rigid_inverted_pendulum() {
         "l = {l:.4} m, phi0 = {:.2} deg, I_line = {i_line:.4} kg m^2",
         phi0.to_degrees()
     );
-    for ((deg, e), s) in [5, 10, 20].iter().zip(&expected).zip(&simulated) {
-        println!(
-            "tilt {deg:>2} deg: pendulum {e:.4} s, simulated {s:.4} s, error {:+.2}%",
-            (s / e - 1.0) * 100.0
-        );
-        // 5%: acceptance bound. Expected differences: the joints are held by limit
-        // constraints (slightly compliant), contacts are soft over a few mm, and the first
-        // physics step of the reset is taken with all three feet on the ground.
-        assert!(
-            (s / e - 1.0).abs() < 0.05,
-            "tilt {deg} deg: simulated {s} s vs pendulum {e} s"
-        );
-    }
+    (expected.to_vec(), simulated)
 }
 
-fn drop_bounce(restitution: f64) -> (f64, f64, f64) {
+fn drop_bounce(backend: Backend, restitution: f64) -> (f64, f64, f64) {
     // A robot with locked joints dropped level from 5 cm: the three feet hit together.
-    let mut cfg = validation_config();
+    let mut cfg = validation_config_on(backend);
     cfg.contact.restitution = restitution;
     cfg.robot.joint_limits = JointLimits::locked_at(cfg.robot.nominal_pose_rad);
     cfg.motor.mode = ControlMode::Torque;
@@ -227,11 +273,14 @@ fn drop_bounce(restitution: f64) -> (f64, f64, f64) {
 
 #[test]
 fn drop_test_bounce_follows_the_restitution() {
-    for e in [0.0, 0.3, 0.5, 0.8, 1.0] {
-        let (before, after, rebound) = drop_bounce(e);
+    for (backend, e) in BACKENDS
+        .into_iter()
+        .flat_map(|b| [0.0, 0.3, 0.5, 0.8, 1.0].map(|e| (b, e)))
+    {
+        let (before, after, rebound) = drop_bounce(backend, e);
         let ratio = after / -before;
         println!(
-            "e = {e}: foot vz before {before:.3} m/s, after the impact step {after:.3} m/s, ratio {ratio:.3}; platform rebound within 20 ms {rebound:.3} m/s"
+            "{backend:?} e = {e}: foot vz before {before:.3} m/s, after the impact step {after:.3} m/s, ratio {ratio:.3}; platform rebound within 20 ms {rebound:.3} m/s"
         );
         assert!(before < -0.9, "impact speed {before}");
         // The impact law v+ = -e v- (eq. 2.16) at the foot, over the step in which the contact

@@ -11,6 +11,7 @@ use crate::config::{Backend, ContactConfig, SimConfig};
 use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
 pub mod rapier;
+pub mod reduced;
 
 /// Everything a backend needs to build a world.
 #[derive(Clone, Debug)]
@@ -163,5 +164,6 @@ pub trait PhysicsBackend: Send {
 pub fn build(params: &PhysicsParams, init: &InitialState) -> Box<dyn PhysicsBackend> {
     match params.sim.backend {
         Backend::Rapier => Box::new(rapier::RapierBackend::new(params, init)),
+        Backend::Reduced => Box::new(reduced::ReducedBackend::new(params, init)),
     }
 }

@@ -1,0 +1,545 @@
+//! Velocity-level contact and joint-limit constraints, solved exactly where possible.
+//!
+//! Each physics step poses the classic time-stepping problem of Stewart-Trinkle / Anitescu:
+//! find impulses `lambda` such that the end-of-step velocity `v+ = v_free + M^-1 J^T lambda`
+//! satisfies, per contact, `lambda_n >= 0`, `(J_n v+ - b_n) >= 0` and their complementarity,
+//! Coulomb's law in the tangent plane (`|lambda_t| <= mu lambda_n`, sticking unless at the
+//! bound, and then opposing the sliding velocity), and per joint limit the same one-sided
+//! conditions. With at most a few contacts the Delassus matrix `W = J M^-1 J^T` is tiny, so
+//! the problem is solved by an active-set method on each contact's status (off, sticking, or
+//! sliding along a direction), each try one small dense solve:
+//!
+//! 1. all rows as equalities (Cholesky): in stance this is the exact answer, first try;
+//! 2. otherwise statuses change one normal at a time (a pulling sticking contact first tries
+//!    to slide, a separating one lets go, a penetrating one comes back), and sliding
+//!    directions follow the sliding velocity with a step that halves when it oscillates;
+//! 3. if that has not settled after 32 tries (measured: ~6% of steps under random actions,
+//!    none in stance), projected Gauss-Seidel on the friction cone, started from the last
+//!    iterate, for at most 64 sweeps.
+
+// Index loops over small fixed-size arrays read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
+/// Sweeps of the projected Gauss-Seidel fallback (it starts from the last active-set
+/// iterate, which is close; the fallback ran in ~6% of steps under random actions and 0% in
+/// stance).
+const PGS_MAX_SWEEPS: usize = 64;
+
+/// Status iterations before falling back to projected Gauss-Seidel.
+const MAX_STATUS_ITERATIONS: usize = 32;
+
+/// What a contact (or limit) does in an active-set try.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Status {
+    /// Carries no impulse.
+    Off,
+    /// All its rows hold as equalities.
+    Stick,
+    /// Normal holds; friction on the cone's edge along this unit tangent direction.
+    Slide([f64; 2]),
+}
+
+enum Verdict {
+    Solved,
+    Changed,
+}
+
+/// Most constraint rows one step can have (7 contact points x 3, 9 joint limits).
+pub const MAX_ROWS: usize = 32;
+
+/// What a row constrains.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RowKind {
+    /// Normal of contact `c`: `lambda >= 0`.
+    Normal,
+    /// Tangent of the contact whose normal row is at the given index (tangent rows follow
+    /// their normal row directly): `|lambda_t| <= mu lambda_n` jointly with its sibling.
+    Tangent {
+        /// Index of the normal row of the same contact.
+        normal_row: usize,
+    },
+    /// One-sided joint limit: `lambda >= 0`.
+    Limit,
+    /// Locked joint: `lambda` free.
+    Bilateral,
+}
+
+/// A small dense constraint problem: `W` (row-major, `n x n` used), the velocity each row
+/// must gain `r = b - J v_free`, and row kinds.
+pub struct Problem {
+    /// Number of rows.
+    pub n: usize,
+    /// Delassus matrix `J M^-1 J^T`.
+    pub w: [[f64; MAX_ROWS]; MAX_ROWS],
+    /// Required velocity change per row.
+    pub r: [f64; MAX_ROWS],
+    /// Row kinds.
+    pub kind: [RowKind; MAX_ROWS],
+    /// Friction coefficient.
+    pub mu: f64,
+    /// Factorisation workspace (kept so a step allocates and clears nothing).
+    scratch: [[f64; MAX_ROWS]; MAX_ROWS],
+}
+
+impl Problem {
+    /// An empty problem.
+    pub fn new(mu: f64) -> Self {
+        Self {
+            n: 0,
+            w: [[0.0; MAX_ROWS]; MAX_ROWS],
+            r: [0.0; MAX_ROWS],
+            kind: [RowKind::Normal; MAX_ROWS],
+            mu,
+            scratch: [[0.0; MAX_ROWS]; MAX_ROWS],
+        }
+    }
+
+    fn residual(&self, lambda: &[f64; MAX_ROWS], i: usize) -> f64 {
+        let mut s = 0.0;
+        for (k, l) in lambda.iter().enumerate().take(self.n) {
+            s += self.w[i][k] * l;
+        }
+        s - self.r[i]
+    }
+
+    /// Whether a row's contact or limit can be dropped from the active set (bilateral rows
+    /// and tangents follow their normal).
+    fn is_unilateral(&self, i: usize) -> bool {
+        matches!(self.kind[i], RowKind::Normal | RowKind::Limit)
+    }
+
+    /// Rows that belong to unilateral row `i`: itself and, for a normal, its tangents, which
+    /// by construction follow it directly.
+    fn group_of(&self, i: usize) -> std::ops::Range<usize> {
+        let mut end = i + 1;
+        while end < self.n
+            && matches!(self.kind[end], RowKind::Tangent { normal_row } if normal_row == i)
+        {
+            end += 1;
+        }
+        i..end
+    }
+
+    /// `W lambda = r` on all rows (no index indirection).
+    fn solve_all(&mut self, lambda: &mut [f64; MAX_ROWS]) -> bool {
+        let m = self.n;
+        let mut scale = 0.0_f64;
+        for i in 0..m {
+            scale = scale.max(self.w[i][i]);
+        }
+        let eps = 1e-10 * scale.max(1e-300);
+        let a = &mut self.scratch;
+        for i in 0..m {
+            a[i][..m].copy_from_slice(&self.w[i][..m]);
+            a[i][i] += eps;
+        }
+        let mut x = self.r;
+        if !cholesky_solve(a, m, &mut x) {
+            return false;
+        }
+        lambda[..m].copy_from_slice(&x[..m]);
+        true
+    }
+
+    /// Solves the problem; returns the impulses (first `n` entries used).
+    pub fn solve(&mut self) -> [f64; MAX_ROWS] {
+        let mut lambda = [0.0; MAX_ROWS];
+        if self.n == 0 {
+            return lambda;
+        }
+        let tol = 1e-12;
+        // Fast path, the usual case in stance: every row active and the answer pushes and
+        // sticks.
+        if self.solve_all(&mut lambda)
+            && (0..self.n)
+                .all(|i| !self.is_unilateral(i) || lambda[i] >= -tol * (1.0 + self.r[i].abs()))
+            && self.friction_holds(&lambda)
+        {
+            return lambda;
+        }
+        // Active sets on contact status (off, sticking, sliding in a direction), each try one
+        // small linear solve; sliding directions follow the tangential velocity (a fixed
+        // point that settles in a few iterations for a handful of contacts).
+        let mut status = [Status::Stick; MAX_ROWS];
+        let mut damping = [(1.0, 0.0); MAX_ROWS];
+        for _ in 0..MAX_STATUS_ITERATIONS {
+            if !self.solve_status(&status, &mut lambda) {
+                break;
+            }
+            match self.next_status(&mut status, &mut damping, &lambda) {
+                Verdict::Solved => {
+                    return lambda;
+                }
+                Verdict::Changed => {}
+            }
+        }
+        self.project_all(&mut lambda);
+        self.pgs(&mut lambda);
+        lambda
+    }
+
+    /// Solves the equalities of a status assignment: rows of sticking contacts and active
+    /// limits hold exactly, a sliding contact's tangential impulse is `mu lambda_n u`, rows of
+    /// contacts that are off carry nothing.
+    fn solve_status(&mut self, status: &[Status; MAX_ROWS], lambda: &mut [f64; MAX_ROWS]) -> bool {
+        let n = self.n;
+        let mut unknown = [0usize; MAX_ROWS];
+        let mut m = 0;
+        let mut i = 0;
+        while i < n {
+            let group = self.group_of(i);
+            match status[i] {
+                Status::Off => {}
+                Status::Stick => {
+                    for k in group.clone() {
+                        unknown[m] = k;
+                        m += 1;
+                    }
+                }
+                Status::Slide(_) => {
+                    unknown[m] = i;
+                    m += 1;
+                }
+            }
+            i = group.end;
+        }
+        let mut scale = 0.0_f64;
+        for i in 0..n {
+            scale = scale.max(self.w[i][i]);
+        }
+        let eps = 1e-10 * scale.max(1e-300);
+        let a = &mut self.scratch;
+        let mut x = [0.0; MAX_ROWS];
+        for e in 0..m {
+            let re = unknown[e];
+            for c in 0..m {
+                let rc = unknown[c];
+                a[e][c] = match status[rc] {
+                    Status::Slide(u) if self.kind[rc] == RowKind::Normal => {
+                        self.w[re][rc]
+                            + self.mu * (u[0] * self.w[re][rc + 1] + u[1] * self.w[re][rc + 2])
+                    }
+                    _ => self.w[re][rc],
+                };
+            }
+            a[e][e] += eps;
+            x[e] = self.r[re];
+        }
+        if !lu_solve(a, m, &mut x) {
+            return false;
+        }
+        lambda[..n].iter_mut().for_each(|l| *l = 0.0);
+        for e in 0..m {
+            let re = unknown[e];
+            lambda[re] = x[e];
+            if let Status::Slide(u) = status[re] {
+                lambda[re + 1] = self.mu * u[0] * x[e];
+                lambda[re + 2] = self.mu * u[1] * x[e];
+            }
+        }
+        true
+    }
+
+    /// Checks a status solution and changes the status where it is inconsistent: the most
+    /// violated normal or limit first (one at a time, as an active-set method must), else
+    /// every friction inconsistency at once.
+    fn next_status(
+        &self,
+        status: &mut [Status; MAX_ROWS],
+        damping: &mut [(f64, f64); MAX_ROWS],
+        lambda: &[f64; MAX_ROWS],
+    ) -> Verdict {
+        let n = self.n;
+        let tol = 1e-12;
+        let mut worst: Option<(usize, f64)> = None;
+        for i in 0..n {
+            if !self.is_unilateral(i) {
+                continue;
+            }
+            let violation = match status[i] {
+                Status::Off => -self.residual(lambda, i),
+                _ => -lambda[i],
+            };
+            if violation > tol * (1.0 + self.r[i].abs()) && worst.is_none_or(|(_, v)| violation > v)
+            {
+                worst = Some((i, violation));
+            }
+        }
+        if let Some((i, _)) = worst {
+            status[i] = match status[i] {
+                Status::Off => Status::Stick,
+                // A sticking contact that pulls is usually dragged by its own friction: let it
+                // slide before letting it go.
+                Status::Stick if self.group_of(i).len() == 3 => {
+                    let (t1, t2) = (lambda[i + 1], lambda[i + 2]);
+                    let t = t1.hypot(t2);
+                    if t > 0.0 {
+                        Status::Slide([t1 / t, t2 / t])
+                    } else {
+                        Status::Off
+                    }
+                }
+                _ => Status::Off,
+            };
+            return Verdict::Changed;
+        }
+        let mut changed = false;
+        for i in 0..n {
+            if self.kind[i] != RowKind::Normal || self.group_of(i).len() != 3 {
+                continue;
+            }
+            let (t1, t2) = (lambda[i + 1], lambda[i + 2]);
+            match status[i] {
+                Status::Off => {}
+                Status::Stick => {
+                    let t = t1.hypot(t2);
+                    if t > self.mu * lambda[i] * (1.0 + 1e-9) + 1e-15 {
+                        status[i] = Status::Slide([t1 / t, t2 / t]);
+                        changed = true;
+                    }
+                }
+                Status::Slide(u) => {
+                    // Sliding velocity must oppose the friction impulse.
+                    let w1 = self.residual(lambda, i + 1);
+                    let w2 = self.residual(lambda, i + 2);
+                    let speed = w1.hypot(w2);
+                    let along = w1 * u[0] + w2 * u[1];
+                    // Friction too strong for sliding (the velocity it leaves runs along the
+                    // impulse, not against it): the contact sticks. Oblique velocities only
+                    // mean the direction is not settled yet.
+                    if speed <= 1e-12 || along > 0.99 * speed {
+                        status[i] = Status::Stick;
+                        changed = true;
+                    } else {
+                        // Move the direction's angle towards the one the sliding velocity
+                        // asks for, halving the step whenever the correction changes sign:
+                        // the plain fixed point oscillates when sliding legs interact.
+                        let current = u[1].atan2(u[0]);
+                        let wanted = (-w2).atan2(-w1);
+                        let delta = wrap_pi(wanted - current);
+                        if delta.abs() > 1e-7 {
+                            let (step, previous) = &mut damping[i];
+                            if delta * *previous < 0.0 {
+                                *step *= 0.5;
+                            }
+                            *previous = delta;
+                            let angle = current + *step * delta;
+                            status[i] = Status::Slide([angle.cos(), angle.sin()]);
+                            changed = true;
+                        }
+                    }
+                }
+            }
+        }
+        if changed {
+            Verdict::Changed
+        } else {
+            Verdict::Solved
+        }
+    }
+
+    fn friction_holds(&self, lambda: &[f64; MAX_ROWS]) -> bool {
+        (0..self.n).all(|i| {
+            if self.kind[i] != RowKind::Normal {
+                return true;
+            }
+            let mut t2 = 0.0;
+            for k in self.group_of(i) {
+                if k != i {
+                    t2 += lambda[k] * lambda[k];
+                }
+            }
+            t2.sqrt() <= self.mu * lambda[i] * (1.0 + 1e-12) + 1e-15
+        })
+    }
+
+    fn project_all(&self, lambda: &mut [f64; MAX_ROWS]) {
+        for i in 0..self.n {
+            if self.is_unilateral(i) {
+                lambda[i] = lambda[i].max(0.0);
+            }
+        }
+        for i in 0..self.n {
+            if self.kind[i] == RowKind::Normal {
+                self.project_tangents(i, lambda);
+            }
+        }
+    }
+
+    fn project_tangents(&self, normal_row: usize, lambda: &mut [f64; MAX_ROWS]) {
+        let bound = self.mu * lambda[normal_row];
+        let mut t2 = 0.0;
+        for k in self.group_of(normal_row) {
+            if k != normal_row {
+                t2 += lambda[k] * lambda[k];
+            }
+        }
+        let t = t2.sqrt();
+        if t > bound {
+            let s = if t > 0.0 { bound / t } else { 0.0 };
+            for k in self.group_of(normal_row).skip(1) {
+                lambda[k] *= s;
+            }
+        }
+    }
+
+    /// Projected Gauss-Seidel on the friction cone until the impulses change by less than
+    /// 1e-12 of their size (or [`PGS_MAX_SWEEPS`] sweeps).
+    fn pgs(&self, lambda: &mut [f64; MAX_ROWS]) {
+        for _ in 0..PGS_MAX_SWEEPS {
+            let mut change = 0.0_f64;
+            let mut size = 0.0_f64;
+            for i in 0..self.n {
+                let wii = self.w[i][i];
+                if wii <= 0.0 {
+                    continue;
+                }
+                let old = lambda[i];
+                let mut new = old - self.residual(lambda, i) / wii;
+                match self.kind[i] {
+                    RowKind::Normal | RowKind::Limit => new = new.max(0.0),
+                    RowKind::Bilateral => {}
+                    RowKind::Tangent { .. } => {}
+                }
+                lambda[i] = new;
+                if let RowKind::Tangent { normal_row } = self.kind[i] {
+                    self.project_tangents(normal_row, lambda);
+                }
+                change = change.max((lambda[i] - old).abs());
+                size = size.max(lambda[i].abs());
+            }
+            if change <= 1e-12 * size.max(1e-12) {
+                break;
+            }
+        }
+    }
+}
+
+/// Solves `A x = b` in place for the leading `m x m` block of a symmetric positive-definite
+/// `A` (overwritten by its Cholesky factor); false if `A` is not positive definite. The
+/// diagonal's reciprocals are kept so the substitutions multiply instead of dividing.
+fn cholesky_solve(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], m: usize, x: &mut [f64; MAX_ROWS]) -> bool {
+    let mut inv_diag = [0.0; MAX_ROWS];
+    for j in 0..m {
+        let (upper, lower) = a.split_at_mut(j + 1);
+        let row_j = &mut upper[j];
+        let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        row_j[j] = d;
+        inv_diag[j] = 1.0 / d;
+        for row_i in lower.iter_mut().take(m - j - 1) {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv_diag[j];
+        }
+    }
+    for i in 0..m {
+        x[i] = (x[i] - dot(&a[i][..i], &x[..i])) * inv_diag[i];
+    }
+    for i in (0..m).rev() {
+        let mut s = x[i];
+        for k in i + 1..m {
+            s -= a[k][i] * x[k];
+        }
+        x[i] = s * inv_diag[i];
+    }
+    true
+}
+
+/// `a` moved into (-pi, pi].
+fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let r = a.rem_euclid(TAU);
+    if r > PI {
+        r - TAU
+    } else {
+        r
+    }
+}
+
+/// Solves `A x = b` in place for the leading `m x m` block of `A` by Gaussian elimination
+/// with partial pivoting; false if `A` is singular.
+fn lu_solve(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], m: usize, x: &mut [f64; MAX_ROWS]) -> bool {
+    for col in 0..m {
+        let mut pivot = col;
+        for r in col + 1..m {
+            if a[r][col].abs() > a[pivot][col].abs() {
+                pivot = r;
+            }
+        }
+        if a[pivot][col].abs() <= 1e-300 || a[pivot][col].is_nan() {
+            return false;
+        }
+        a.swap(col, pivot);
+        x.swap(col, pivot);
+        let inv = 1.0 / a[col][col];
+        let (upper, lower) = a.split_at_mut(col + 1);
+        let prow = &upper[col];
+        for (k, row) in lower.iter_mut().take(m - col - 1).enumerate() {
+            let f = row[col] * inv;
+            if f != 0.0 {
+                for c in col..m {
+                    row[c] -= f * prow[c];
+                }
+                x[col + 1 + k] -= f * x[col];
+            }
+        }
+    }
+    for i in (0..m).rev() {
+        let mut s = x[i];
+        for k in i + 1..m {
+            s -= a[i][k] * x[k];
+        }
+        x[i] = s / a[i][i];
+        if !x[i].is_finite() {
+            return false;
+        }
+    }
+    true
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pulling_contact_leaves_the_active_set() {
+        // Two decoupled normals: one must push (r > 0), the other would pull (r < 0).
+        let mut p = Problem::new(1.0);
+        p.n = 2;
+        p.w[0][0] = 2.0;
+        p.w[1][1] = 1.0;
+        p.w[0][1] = 0.5;
+        p.w[1][0] = 0.5;
+        p.r[0] = 1.0;
+        p.r[1] = -1.0;
+        let l = p.solve();
+        assert!(l[1] == 0.0 && (l[0] - 0.5).abs() < 1e-9, "{l:?}");
+        // Complementarity: the free row separates.
+        assert!(p.residual(&l, 1) >= 0.0);
+    }
+
+    #[test]
+    fn sliding_contact_sits_on_the_cone() {
+        // One contact, unit W: wants normal impulse 1 and tangential 3 > mu = 0.5.
+        let mut p = Problem::new(0.5);
+        p.n = 3;
+        for i in 0..3 {
+            p.w[i][i] = 1.0;
+        }
+        p.kind[1] = RowKind::Tangent { normal_row: 0 };
+        p.kind[2] = RowKind::Tangent { normal_row: 0 };
+        p.r = [0.0; MAX_ROWS];
+        p.r[0] = 1.0;
+        p.r[1] = 3.0;
+        let l = p.solve();
+        assert!((l[0] - 1.0).abs() < 1e-9);
+        assert!((l[1] - 0.5).abs() < 1e-9 && l[2].abs() < 1e-12, "{l:?}");
+    }
+}
