@@ -28,11 +28,12 @@ use crate::validate;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Backend {
-    /// rapier3d with impulse joints (default).
-    #[default]
+    /// rapier3d with impulse joints.
     Rapier,
     /// The reduced-coordinate (generalised-coordinate) model of eq. 2.15 with impulsive
-    /// contact, see [`crate::physics::reduced`].
+    /// contact, see [`crate::physics::reduced`] (default: it matches the thesis's statics,
+    /// impact law and Coulomb friction where rapier is off by 2-15%, at ~15x the speed).
+    #[default]
     Reduced,
 }
 
@@ -40,14 +41,15 @@ pub enum Backend {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
-    /// Physics engine (default: rapier).
+    /// Physics engine (default: reduced).
     pub backend: Backend,
     /// Physics step, s (default: 0.002).
     pub physics_dt_secs: f64,
     /// Physics steps per control step; control rate = 1 / (dt * decimation) (default: 10,
     /// i.e. 50 Hz control).
     pub control_decimation: usize,
-    /// Solver iterations (rapier substeps) per physics step (default: 6).
+    /// Solver iterations (rapier substeps) per physics step; rapier only, the reduced
+    /// backend solves its contacts exactly (default: 6).
     pub solver_iterations: usize,
     /// Smallest principal moment of inertia any link is simulated with, kg m^2 (default:
     /// 5e-4). The prototype's hip link (0.1 kg, 4 x 2 x 2 cm) has 1.7e-5 kg m^2 about its
@@ -63,7 +65,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
-            backend: Backend::Reduced,
+            backend: Backend::default(),
             physics_dt_secs: 0.002,
             control_decimation: 10,
             solver_iterations: 6,

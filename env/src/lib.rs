@@ -1,13 +1,15 @@
 //! # tripod-env
 //!
 //! A fast, vectorised, bit-deterministic simulation of the ten-link triradially symmetric
-//! tripod robot of the NTNU master thesis (2019) for reinforcement learning, on rapier3d.
+//! tripod robot of the NTNU master thesis (2019) for reinforcement learning, on two physics
+//! engines (reduced coordinates, rapier3d).
 //!
 //! - [`robot`]: geometry, mass distribution presets (simple, semi-simple, full) and leg
 //!   kinematics (eq. 3.4);
 //! - [`motor`]: DC motor + gearbox actuators (position, voltage, ideal torque modes), the
 //!   default servo class and the fit to the thesis's table 3.10;
-//! - [`physics`]: the narrow backend interface and the rapier3d backend;
+//! - [`physics`]: the narrow backend interface, the reduced-coordinate backend (default) and
+//!   the rapier3d backend;
 //! - [`sensors`], [`observation`]: what the robot measures and what the policy sees (shared
 //!   by simulation and robot);
 //! - [`task`]: stand, walk and lift-leg tasks, reward terms, episode ends;

@@ -9,7 +9,7 @@ import tripod_gym  # noqa: F401  (registers the env ids)
 
 #: Settings that end episodes early on random actions: a short time limit (truncations) and
 #: a strict tilt limit (terminations), so autoreset paths are exercised within ~100 steps.
-EARLY_END = dict(task_max_episode_steps=25, task_max_tilt_rad=0.08)
+EARLY_END = dict(task_max_episode_steps=25, task_max_tilt_rad=0.1)
 
 
 @pytest.fixture

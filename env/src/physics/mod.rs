@@ -2,8 +2,8 @@
 //!
 //! A backend is built from [`PhysicsParams`] and an [`InitialState`], takes joint torques
 //! each physics step, and reports a [`RobotState`]. Tasks, rewards, sensors, the motor model
-//! and the vectorised env only ever see this interface, so a second engine (the planned
-//! reduced-coordinate backend) plugs in without touching them.
+//! and the vectorised env only ever see this interface: [`reduced`] (the default) and
+//! [`rapier`] plug in without touching them.
 
 use nalgebra::{Isometry3, Vector3};
 

@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_simulate", "two_leg_tipping"]
+__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reduced_dynamics", "reduced_model", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_simulate", "two_leg_tipping"]
 
 __version__: str
 INFO_FIELDS: list[tuple[str, str]]
@@ -25,6 +25,14 @@ def bench_batch(
 
 def leg_forward_kinematics(config_toml: str, q: NDArray[np.float64]) -> NDArray[np.float64]: ...
 def leg_jacobian(config_toml: str, q: NDArray[np.float64]) -> NDArray[np.float64]: ...
+def reduced_model(config_toml: str) -> dict[str, Any]: ...
+def reduced_dynamics(
+    config_toml: str,
+    base_pose: NDArray[np.float64],
+    q: NDArray[np.float64],
+    v: NDArray[np.float64],
+    tau: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
 def leg_inverse_kinematics(
     config_toml: str,
     target: NDArray[np.float64],

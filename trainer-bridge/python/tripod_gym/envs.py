@@ -60,7 +60,8 @@ def _markdown_observation_table(task: str) -> str:
 
 class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     r"""The tripod: a ten-link, triradially symmetric three-legged robot (NTNU master thesis,
-    2019), simulated in rapier3d with DC motor models on every joint.
+    2019), simulated in its 15 generalised coordinates (the default ``sim_backend="reduced"``)
+    or in rapier3d (``sim_backend="rapier"``), with DC motor models on every joint.
 
     ## Description
     A 3 kg platform disc carries three 3-DOF "insect" legs at 0, 120 and 240 degrees: hip
@@ -141,7 +142,8 @@ class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``reset()`` continues it. Same seed and actions give bit-identical rollouts.
 
     ## Version history
-    - v0: initial release (tripod-gym 0.1).
+    - v0: initial release (tripod-gym 0.1). Before any release the default physics engine
+      became the reduced-coordinate backend; ``sim_backend="rapier"`` gives the first one.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 50}

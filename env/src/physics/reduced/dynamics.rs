@@ -66,6 +66,13 @@ impl SpatialInertia {
         )
     }
 
+    /// Rotational inertia about the centre of mass, kg m^2.
+    pub fn inertia_about_com(&self) -> Matrix3<f64> {
+        let c = self.first_moment_kg_m / self.mass_kg;
+        self.inertia_about_origin_kg_m2
+            - self.mass_kg * (c.norm_squared() * Matrix3::identity() - c * c.transpose())
+    }
+
     fn add(&mut self, other: &Self) {
         self.mass_kg += other.mass_kg;
         self.first_moment_kg_m += other.first_moment_kg_m;

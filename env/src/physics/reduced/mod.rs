@@ -70,6 +70,25 @@ struct PointSpec {
     radius_m: f64,
 }
 
+/// The kinematic tree the reduced backend simulates for `params`: the config's link
+/// inertias raised to the inertia floor, and the rotor inertia as joint armature on `M`'s
+/// diagonal (not on the links, as rapier's maximal-coordinate model must carry it).
+pub fn tree_model(params: &PhysicsParams) -> TreeModel {
+    let model = &params.model;
+    let floor = params.sim.min_link_inertia_kg_m2;
+    TreeModel::new(
+        model,
+        |link| {
+            model
+                .link_inertial(link)
+                .inertia_diag_kg_m2
+                .map(|i| i.max(floor))
+        },
+        params.joint_armature_kg_m2,
+        params.sim.gravity_m_per_s2,
+    )
+}
+
 /// One constraint row: its platform part and the part on one leg's joints.
 #[derive(Clone, Copy, Debug)]
 struct Row {
@@ -161,21 +180,7 @@ impl ReducedBackend {
     pub fn new(params: &PhysicsParams, init: &InitialState) -> Self {
         let model = &params.model;
         let cfg = model.config();
-        let armature = params.joint_armature_kg_m2;
-        // The armature goes on M's diagonal, so take it back out of the simulated link
-        // inertia (rapier's stand-in for it) but keep the inertia floor.
-        let floor = params.sim.min_link_inertia_kg_m2;
-        let tree = TreeModel::new(
-            model,
-            |link| {
-                model
-                    .link_inertial(link)
-                    .inertia_diag_kg_m2
-                    .map(|i| i.max(floor))
-            },
-            armature,
-            params.sim.gravity_m_per_s2,
-        );
+        let tree = tree_model(params);
         let mut points = [PointSpec {
             link: 0,
             centre_in_link: Vector3::zeros(),

@@ -1,0 +1,136 @@
+"""``python -m tripod_gym sim2sim``: one policy on both physics backends, same seeds, and how
+far the two runs drift apart: the standard check before a gait goes to hardware.
+
+Each episode resets a ``reduced`` and a ``rapier`` env from the same seed (same command,
+same reset noise, same domain randomisation) and runs the policy closed loop on each env's
+own observations. Reported per episode and as medians: returns and lengths on each engine,
+the platform's position difference at the end and its RMS over the episode, each engine's
+horizontal displacement, and when the platforms first drift 1 cm apart.
+
+Policies: a run folder (its ``policy.npz``, run in numpy), ``zero`` (hold the nominal pose)
+or ``random`` (seeded uniform actions, identical on both engines).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .envs import TripodEnv
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def npz_policy(path: Path) -> Policy:
+    """The deterministic actor of a ``policy.npz`` (see :func:`tripod_gym.train.export_policy_npz`)."""
+    p = np.load(path)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = obs.astype(np.float32)
+        if "obs_mean" in p:
+            x = np.clip((x - p["obs_mean"]) / np.sqrt(p["obs_var"] + p["obs_epsilon"]),
+                        -p["obs_clip"], p["obs_clip"])
+        n = int(p["num_layers"])
+        for k in range(n):
+            x = p[f"layer{k}_weight"] @ x + p[f"layer{k}_bias"]
+            if k < n - 1:
+                x = np.tanh(x) if str(p["activation"]) == "Tanh" else np.maximum(x, 0)
+        if bool(p["tanh_squash"]):
+            x = np.tanh(x)
+        return np.clip(x, p["action_low"], p["action_high"]).astype(np.float32)
+
+    return act
+
+
+def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int = 0,
+            max_steps: int | None = None, **config: Any) -> dict[str, Any]:
+    """Runs `episodes` episodes of `policy` on both backends; returns the report."""
+    run = Path(policy)
+    if run.is_dir():
+        config.setdefault("config", (run / "config.toml").read_text())
+    envs = {b: TripodEnv(task=task, sim_backend=b, **config) for b in ("reduced", "rapier")}
+    dt = 1.0 / float(envs["reduced"].metadata["render_fps"])
+    rows = []
+    for ep in range(episodes):
+        ep_seed = seed + ep
+        acts: dict[str, Policy]
+        if policy == "zero":
+            acts = {b: (lambda o: np.zeros(9, np.float32)) for b in envs}
+        elif policy == "random":
+            rngs = {b: np.random.default_rng(ep_seed) for b in envs}
+            acts = {b: (lambda o, r=rngs[b]: r.uniform(-1, 1, 9).astype(np.float32)) for b in envs}
+        else:
+            act = npz_policy(run / "policy.npz")
+            acts = {b: act for b in envs}
+        traj: dict[str, list[np.ndarray]] = {b: [] for b in envs}
+        out: dict[str, dict[str, Any]] = {}
+        for b, env in envs.items():
+            obs, info = env.reset(seed=ep_seed)
+            ret, steps, fell = 0.0, 0, False
+            while True:
+                obs, reward, terminated, truncated, info = env.step(acts[b](obs))
+                ret += float(reward)
+                steps += 1
+                traj[b].append(np.array([info["base_x"], info["base_y"], info["base_height"]]))
+                if terminated or truncated or (max_steps is not None and steps >= max_steps):
+                    fell = bool(terminated)
+                    break
+            out[b] = {"return": ret, "steps": steps, "terminated": fell}
+        n = min(len(traj["reduced"]), len(traj["rapier"]))
+        a, c = np.array(traj["reduced"][:n]), np.array(traj["rapier"][:n])
+        gap = np.linalg.norm(a - c, axis=1)
+        apart = np.nonzero(gap > 0.01)[0]
+        rows.append({
+            "seed": ep_seed,
+            "reduced": out["reduced"],
+            "rapier": out["rapier"],
+            "return_difference": out["reduced"]["return"] - out["rapier"]["return"],
+            "final_position_difference_m": float(gap[-1]),
+            "rms_position_difference_m": float(np.sqrt(np.mean(gap ** 2))),
+            "first_1cm_apart_s": float(apart[0] * dt) if len(apart) else None,
+            "reduced_displacement_m": float(np.linalg.norm(a[-1, :2] - a[0, :2])),
+            "rapier_displacement_m": float(np.linalg.norm(c[-1, :2] - c[0, :2])),
+        })
+    for env in envs.values():
+        env.close()
+    med = lambda key: float(np.median([r[key] for r in rows]))  # noqa: E731
+    return {
+        "policy": str(policy),
+        "task": task,
+        "episodes": rows,
+        "median_abs_return_difference": float(np.median([abs(r["return_difference"]) for r in rows])),
+        "median_final_position_difference_m": med("final_position_difference_m"),
+        "median_rms_position_difference_m": med("rms_position_difference_m"),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m tripod_gym sim2sim", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero' or 'random' (default: zero)")
+    ap.add_argument("--task", default="walk", choices=["stand", "walk", "lift-leg"])
+    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many control steps")
+    ap.add_argument("--json", type=Path, default=None, help="also write the report here")
+    args = ap.parse_args(argv)
+    report = compare(args.policy, args.task, args.episodes, args.seed, args.max_steps)
+    print(f"sim-to-sim, policy {report['policy']}, task {report['task']}: reduced vs rapier")
+    print(f"{'seed':>5} {'return R':>9} {'return r':>9} {'steps R/r':>10} {'final gap':>10} {'rms gap':>8} {'1 cm at':>8}")
+    for r in report["episodes"]:
+        apart = "-" if r["first_1cm_apart_s"] is None else f"{r['first_1cm_apart_s']:.2f} s"
+        print(f"{r['seed']:>5} {r['reduced']['return']:>9.2f} {r['rapier']['return']:>9.2f} "
+              f"{r['reduced']['steps']:>4}/{r['rapier']['steps']:<5} "
+              f"{r['final_position_difference_m']:>8.3f} m {r['rms_position_difference_m']:>6.3f} m {apart:>8}")
+    print(f"median |return difference| {report['median_abs_return_difference']:.3f}, "
+          f"median final position difference {report['median_final_position_difference_m']:.3f} m")
+    if args.json is not None:
+        args.json.write_text(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
