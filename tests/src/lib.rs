@@ -19,6 +19,18 @@ pub fn validation_config_on(backend: Backend) -> EnvConfig {
     cfg
 }
 
+/// [`validation_config_on`] with every joint locked at the nominal pose (ideal-torque mode at
+/// zero torque), sampled every physics step: the robot as one rigid body, for drop, slide and
+/// tipping tests.
+pub fn rigid_robot_config(backend: Backend) -> EnvConfig {
+    let mut cfg = validation_config_on(backend);
+    cfg.robot.joint_limits = tripod_env::robot::JointLimits::locked_at(cfg.robot.nominal_pose_rad);
+    cfg.motor.mode = tripod_env::ControlMode::Torque;
+    cfg.sim.control_decimation = 1;
+    cfg.task.max_episode_steps = 100_000;
+    cfg
+}
+
 /// FNV-1a over a stream of 64-bit words: a stable hash independent of std's hasher.
 #[derive(Clone, Copy, Debug)]
 pub struct Fnv(pub u64);

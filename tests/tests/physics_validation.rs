@@ -3,10 +3,10 @@
 use nalgebra::Vector3;
 use tripod_env::analysis::pendulum::two_leg_stance;
 use tripod_env::physics::{PhysicsParams, RobotState};
-use tripod_env::robot::{JointLimits, LINK_NAMES, NUM_LINKS};
+use tripod_env::robot::{LINK_NAMES, NUM_LINKS};
 use tripod_env::Backend;
-use tripod_env::{ControlMode, MassPreset, MotorConfig, RobotConfig, RobotModel, TripodEnv};
-use tripod_tests::{run_zero_actions, validation_config_on, BACKENDS};
+use tripod_env::{MassPreset, MotorConfig, RobotConfig, RobotModel, TripodEnv};
+use tripod_tests::{rigid_robot_config, run_zero_actions, validation_config_on, BACKENDS};
 
 fn mean_std(xs: &[f64]) -> (f64, f64) {
     let m = xs.iter().sum::<f64>() / xs.len() as f64;
@@ -188,11 +188,7 @@ pub fn two_leg_tip_times(backend: Backend) -> (Vec<f64>, Vec<f64>) {
     // Joints locked at the nominal pose (limits low = high, ideal-torque mode at zero torque):
     // the robot is one rigid body. Leg A's foot loses its contact; the robot tips about the
     // line through feet B and C.
-    let mut cfg = validation_config_on(backend);
-    cfg.robot.joint_limits = JointLimits::locked_at(cfg.robot.nominal_pose_rad);
-    cfg.motor.mode = ControlMode::Torque;
-    cfg.sim.control_decimation = 1; // sample every 2 ms physics step
-    cfg.task.max_episode_steps = 100_000;
+    let mut cfg = rigid_robot_config(backend); // sampled every 2 ms physics step
     cfg.task.max_tilt_rad = 1.0;
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
     env.set_leg_contact_enabled([false, true, true]);
@@ -233,12 +229,8 @@ pub fn two_leg_tip_times(backend: Backend) -> (Vec<f64>, Vec<f64>) {
 
 fn drop_bounce(backend: Backend, restitution: f64) -> (f64, f64, f64) {
     // A robot with locked joints dropped level from 5 cm: the three feet hit together.
-    let mut cfg = validation_config_on(backend);
+    let mut cfg = rigid_robot_config(backend);
     cfg.contact.restitution = restitution;
-    cfg.robot.joint_limits = JointLimits::locked_at(cfg.robot.nominal_pose_rad);
-    cfg.motor.mode = ControlMode::Torque;
-    cfg.sim.control_decimation = 1;
-    cfg.task.max_episode_steps = 100_000;
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
     let model = env.model().clone();
     let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);

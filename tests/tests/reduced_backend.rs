@@ -7,8 +7,8 @@ use tripod_env::physics::reduced::dynamics::VecV;
 use tripod_env::physics::reduced::ReducedBackend;
 use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, PhysicsParams};
 use tripod_env::robot::{JointLimits, NUM_LEGS};
-use tripod_env::{Backend, ControlMode, EnvConfig, RobotModel, TripodEnv, NUM_JOINTS};
-use tripod_tests::validation_config;
+use tripod_env::{Backend, EnvConfig, RobotModel, TripodEnv, NUM_JOINTS};
+use tripod_tests::{rigid_robot_config, validation_config};
 
 fn params_of(cfg: &EnvConfig) -> PhysicsParams {
     PhysicsParams {
@@ -198,13 +198,8 @@ proptest! {
 
 /// Slides the locked-joint robot at 1 m/s; returns (distance to stop, time to stop).
 fn slide(backend: Backend, mu: f64) -> (f64, f64) {
-    let mut cfg = validation_config();
-    cfg.sim.backend = backend;
+    let mut cfg = rigid_robot_config(backend);
     cfg.contact.friction_coefficient = mu;
-    cfg.robot.joint_limits = JointLimits::locked_at(cfg.robot.nominal_pose_rad);
-    cfg.motor.mode = ControlMode::Torque;
-    cfg.sim.control_decimation = 1;
-    cfg.task.max_episode_steps = 100_000;
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
     let h = env.model().standing_base_height(cfg.robot.nominal_pose_rad);
     let init = InitialState {

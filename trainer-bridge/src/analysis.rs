@@ -14,7 +14,8 @@ use tripod_env::{RobotModel, NUM_JOINTS};
 use crate::config::parse;
 use crate::error::{guard, raise};
 
-fn vec_of<const N: usize>(
+/// A length-`N` array from a 1-d numpy array, or a `ShapeError` naming `name`.
+pub(crate) fn vec_of<const N: usize>(
     py: Python<'_>,
     a: &PyReadonlyArray1<'_, f64>,
     name: &str,

@@ -11,6 +11,7 @@ use tripod_env::physics::PhysicsParams;
 use tripod_env::robot::{LINK_NAMES, NUM_LEGS, NUM_LINKS};
 use tripod_env::{RobotModel, NUM_JOINTS};
 
+use crate::analysis::vec_of;
 use crate::config::parse;
 use crate::error::{guard, raise};
 
@@ -23,23 +24,6 @@ fn params_of(py: Python<'_>, config_toml: &str) -> PyResult<PhysicsParams> {
         joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
         leg_contact_enabled: [true; NUM_LEGS],
     })
-}
-
-fn array<const N: usize>(
-    py: Python<'_>,
-    a: &PyReadonlyArray1<'_, f64>,
-    name: &str,
-) -> PyResult<[f64; N]> {
-    let v = a.as_array();
-    if v.len() != N {
-        return Err(raise(
-            py,
-            "ShapeError",
-            format!("`{name}` has shape ({},), expected ({N},)", v.len()),
-            &[],
-        ));
-    }
-    Ok(std::array::from_fn(|i| v[i]))
 }
 
 /// The kinematic tree as plain data: per body (platform first) its name, parent (-1 for the
@@ -121,10 +105,10 @@ fn reduced_dynamics<'py>(
 )> {
     guard(py, || {
         let tree = tree_model(&params_of(py, config_toml)?);
-        let pose = array::<7>(py, &base_pose, "base_pose")?;
-        let q = array::<NUM_JOINTS>(py, &q, "q")?;
-        let v = VecV::from(array::<NV>(py, &v, "v")?);
-        let tau = VecV::from(array::<NV>(py, &tau, "tau")?);
+        let pose = vec_of::<7>(py, &base_pose, "base_pose")?;
+        let q = vec_of::<NUM_JOINTS>(py, &q, "q")?;
+        let v = VecV::from(vec_of::<NV>(py, &v, "v")?);
+        let tau = VecV::from(vec_of::<NV>(py, &tau, "tau")?);
         let world_from_base = Isometry3::from_parts(
             Translation3::new(pose[0], pose[1], pose[2]),
             UnitQuaternion::new_normalize(Quaternion::new(pose[6], pose[3], pose[4], pose[5])),
