@@ -56,7 +56,8 @@ pub struct SimConfig {
     /// long axes; coupled by impulse joints to a 3 kg platform and driven by N m torques, it
     /// wobbled inside its joint (0.7 rad/s of spurious joint velocity at 8 iterations). The
     /// floor removes that; it adds ~1.5e-3 kg m^2 (3%) to the platform's own roll inertia
-    /// and < 0.5% to the whole robot's about a support line. 0 disables it.
+    /// and < 0.5% to the whole robot's about a support line. The reduced backend does not
+    /// need it but applies it too, so both backends simulate the same bodies. 0 disables it.
     pub min_link_inertia_kg_m2: f64,
     /// Gravitational acceleration, along -z, m/s^2 (default: 9.81).
     pub gravity_m_per_s2: f64,
