@@ -225,11 +225,8 @@ impl TripodEnv {
     pub fn reset_to(&mut self, init: &InitialState) -> Result<()> {
         let cfg = &self.episode.config;
         let params = PhysicsParams {
-            model: self.model.clone(),
-            contact: cfg.contact.clone(),
-            sim: cfg.sim.clone(),
-            joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
             leg_contact_enabled: self.leg_contact_enabled,
+            ..PhysicsParams::from_config(cfg)
         };
         let built = catch_unwind(AssertUnwindSafe(|| physics::build(&params, init)));
         let mut backend = built.map_err(|_| {

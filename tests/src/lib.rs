@@ -31,6 +31,11 @@ pub fn rigid_robot_config(backend: Backend) -> EnvConfig {
     cfg
 }
 
+/// The config's nominal leg pose on all three legs, in `JOINT_NAMES` order.
+pub fn nominal_joint_angles(cfg: &EnvConfig) -> [f64; tripod_env::NUM_JOINTS] {
+    std::array::from_fn(|j| cfg.robot.nominal_pose_rad[j % 3])
+}
+
 /// FNV-1a over a stream of 64-bit words: a stable hash independent of std's hasher.
 #[derive(Clone, Copy, Debug)]
 pub struct Fnv(pub u64);

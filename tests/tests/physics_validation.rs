@@ -5,8 +5,10 @@ use tripod_env::analysis::pendulum::two_leg_stance;
 use tripod_env::physics::{PhysicsParams, RobotState};
 use tripod_env::robot::{LINK_NAMES, NUM_LINKS};
 use tripod_env::Backend;
-use tripod_env::{MassPreset, MotorConfig, RobotConfig, RobotModel, TripodEnv};
-use tripod_tests::{rigid_robot_config, run_zero_actions, validation_config_on, BACKENDS};
+use tripod_env::{MassPreset, MotorConfig, RobotConfig, TripodEnv};
+use tripod_tests::{
+    nominal_joint_angles, rigid_robot_config, run_zero_actions, validation_config_on, BACKENDS,
+};
 
 fn mean_std(xs: &[f64]) -> (f64, f64) {
     let m = xs.iter().sum::<f64>() / xs.len() as f64;
@@ -125,23 +127,14 @@ fn foot_normal_forces_sum_to_the_weight_for_every_mass_preset() {
 /// model's (armature and inertia floor).
 fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) {
     let cfg = env.config();
-    let model = RobotModel::new(&cfg.robot);
-    let params = PhysicsParams {
-        model: model.clone(),
-        contact: cfg.contact.clone(),
-        sim: cfg.sim.clone(),
-        joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
-        leg_contact_enabled: [true; 3],
-    };
-    let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
+    let params = PhysicsParams::from_config(cfg);
+    let model = &params.model;
+    let q = nominal_joint_angles(&cfg);
+    // rapier carries the rotor inertia on the links; the reduced backend has it as joint
+    // armature, which a rigid (locked) robot does not feel. Both apply the floor.
     let extra: [[f64; 3]; NUM_LINKS] = std::array::from_fn(|l| {
+        let sim = params.simulated_inertia_diag_kg_m2(l);
         let own = model.link_inertial(l).inertia_diag_kg_m2;
-        // rapier carries the rotor inertia on the links; the reduced backend has it as joint
-        // armature, which a rigid (locked) robot does not feel. Both apply the floor.
-        let sim = match cfg.sim.backend {
-            Backend::Rapier => params.simulated_inertia_diag_kg_m2(l),
-            Backend::Reduced => own.map(|i| i.max(cfg.sim.min_link_inertia_kg_m2)),
-        };
         [sim[0] - own[0], sim[1] - own[1], sim[2] - own[2]]
     });
     assert_eq!(LINK_NAMES.len(), NUM_LINKS);
@@ -198,7 +191,7 @@ pub fn two_leg_tip_times(backend: Backend) -> (Vec<f64>, Vec<f64>) {
     // The analytic pendulum (tripod_env::analysis::pendulum) from the same mass distribution
     // and the inertias the backend simulates.
     let (_, _, extra) = rigid_body_of(&env);
-    let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
+    let q = nominal_joint_angles(&cfg);
     let (pendulum, phi0) = two_leg_stance(env.model(), &q, 0, cfg.sim.gravity_m_per_s2, &extra);
     let (l, i_line) = (pendulum.com_distance_m, pendulum.inertia_com_kg_m2);
     let tilts = [5f64, 10.0, 20.0].map(f64::to_radians);
@@ -233,7 +226,7 @@ fn drop_bounce(backend: Backend, restitution: f64) -> (f64, f64, f64) {
     cfg.contact.restitution = restitution;
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
     let model = env.model().clone();
-    let q = [0, 1, 2, 0, 1, 2, 0, 1, 2].map(|j| cfg.robot.nominal_pose_rad[j]);
+    let q = nominal_joint_angles(&cfg);
     let h = model.standing_base_height(cfg.robot.nominal_pose_rad) + 0.05;
     let init = tripod_env::physics::InitialState {
         world_from_base: nalgebra::Isometry3::translation(0.0, 0.0, h),

@@ -6,23 +6,9 @@ use proptest::prelude::*;
 use tripod_env::physics::reduced::dynamics::VecV;
 use tripod_env::physics::reduced::ReducedBackend;
 use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, PhysicsParams};
-use tripod_env::robot::{JointLimits, NUM_LEGS};
+use tripod_env::robot::JointLimits;
 use tripod_env::{Backend, EnvConfig, RobotModel, TripodEnv, NUM_JOINTS};
-use tripod_tests::{rigid_robot_config, validation_config};
-
-fn params_of(cfg: &EnvConfig) -> PhysicsParams {
-    PhysicsParams {
-        model: RobotModel::new(&cfg.robot),
-        contact: cfg.contact.clone(),
-        sim: cfg.sim.clone(),
-        joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
-        leg_contact_enabled: [true; NUM_LEGS],
-    }
-}
-
-fn nominal_q(cfg: &EnvConfig) -> [f64; NUM_JOINTS] {
-    std::array::from_fn(|j| cfg.robot.nominal_pose_rad[j % 3])
-}
+use tripod_tests::{nominal_joint_angles, rigid_robot_config, validation_config};
 
 #[test]
 fn energy_is_conserved_in_free_flight() {
@@ -38,8 +24,8 @@ fn energy_is_conserved_in_free_flight() {
         hip_pitch_rad: [-1e3, 1e3],
         knee_rad: [-1e3, 1e3],
     };
-    let params = params_of(&cfg);
-    let q = nominal_q(&cfg);
+    let params = PhysicsParams::from_config(&cfg);
+    let q = nominal_joint_angles(&cfg);
     let init = InitialState {
         world_from_base: Isometry3::translation(0.0, 0.0, 10.0),
         joint_pos_rad: q,
@@ -89,7 +75,7 @@ fn impact_state(
         Translation3::new(0.0, 0.0, h),
         UnitQuaternion::from_euler_angles(tilt[0], tilt[1], 0.0),
     );
-    let q: [f64; NUM_JOINTS] = std::array::from_fn(|j| nominal_q(cfg)[j] + dq[j]);
+    let q: [f64; NUM_JOINTS] = std::array::from_fn(|j| nominal_joint_angles(cfg)[j] + dq[j]);
     backend.set_generalized_state(&pose, &q, &VecV::from_column_slice(&v));
 }
 
@@ -121,10 +107,10 @@ proptest! {
         restitution in 0.0f64..=1.0,
     ) {
         let cfg = validation_config();
-        let params = params_of(&cfg);
+        let params = PhysicsParams::from_config(&cfg);
         let init = InitialState {
             world_from_base: Isometry3::identity(),
-            joint_pos_rad: nominal_q(&cfg),
+            joint_pos_rad: nominal_joint_angles(&cfg),
             linvel_in_world_m_per_s: Vector3::zeros(),
         };
         let mut backend = ReducedBackend::new(&params, &init);
@@ -204,7 +190,7 @@ fn slide(backend: Backend, mu: f64) -> (f64, f64) {
     let h = env.model().standing_base_height(cfg.robot.nominal_pose_rad);
     let init = InitialState {
         world_from_base: Isometry3::translation(0.0, 0.0, h),
-        joint_pos_rad: nominal_q(&cfg),
+        joint_pos_rad: nominal_joint_angles(&cfg),
         linvel_in_world_m_per_s: Vector3::new(1.0, 0.0, 0.0),
     };
     env.reset_to(&init).unwrap();

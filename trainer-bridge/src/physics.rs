@@ -8,22 +8,15 @@ use pyo3::types::{PyDict, PyList};
 use tripod_env::physics::reduced::dynamics::{MassFactor, VecV, NV};
 use tripod_env::physics::reduced::tree_model;
 use tripod_env::physics::PhysicsParams;
-use tripod_env::robot::{LINK_NAMES, NUM_LEGS, NUM_LINKS};
-use tripod_env::{RobotModel, NUM_JOINTS};
+use tripod_env::robot::{LINK_NAMES, NUM_LINKS};
+use tripod_env::NUM_JOINTS;
 
 use crate::analysis::vec_of;
 use crate::config::parse;
 use crate::error::{guard, raise};
 
 fn params_of(py: Python<'_>, config_toml: &str) -> PyResult<PhysicsParams> {
-    let cfg = parse(py, config_toml)?;
-    Ok(PhysicsParams {
-        model: RobotModel::new(&cfg.robot),
-        contact: cfg.contact.clone(),
-        sim: cfg.sim.clone(),
-        joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
-        leg_contact_enabled: [true; NUM_LEGS],
-    })
+    Ok(PhysicsParams::from_config(&parse(py, config_toml)?))
 }
 
 /// The kinematic tree as plain data: per body (platform first) its name, parent (-1 for the
@@ -90,7 +83,6 @@ fn reduced_model<'py>(py: Python<'py>, config_toml: &str) -> PyResult<Bound<'py,
 /// `v` the platform's body-frame linear and angular velocity then the joint rates
 /// (Pinocchio's free-flyer convention).
 #[pyfunction]
-#[allow(clippy::type_complexity)]
 fn reduced_dynamics<'py>(
     py: Python<'py>,
     config_toml: &str,
@@ -98,11 +90,7 @@ fn reduced_dynamics<'py>(
     q: PyReadonlyArray1<'py, f64>,
     v: PyReadonlyArray1<'py, f64>,
     tau: PyReadonlyArray1<'py, f64>,
-) -> PyResult<(
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-)> {
+) -> PyResult<DynamicsTerms<'py>> {
     guard(py, || {
         let tree = tree_model(&params_of(py, config_toml)?);
         let pose = vec_of::<7>(py, &base_pose, "base_pose")?;
@@ -135,6 +123,13 @@ fn reduced_dynamics<'py>(
         ))
     })
 }
+
+/// `(M, h, qdd)` of [`reduced_dynamics`].
+type DynamicsTerms<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reduced_model, m)?)?;

@@ -7,7 +7,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 
-use crate::config::{Backend, ContactConfig, SimConfig};
+use crate::config::{Backend, ContactConfig, EnvConfig, SimConfig};
 use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
 pub mod rapier;
@@ -30,13 +30,25 @@ pub struct PhysicsParams {
 }
 
 impl PhysicsParams {
-    /// Principal inertia of link `link` as simulated, kg m^2: the config's, plus the reflected
-    /// rotor inertia about the link's proximal joint axis, each moment raised to at least
-    /// `sim.min_link_inertia_kg_m2` (see [`SimConfig::min_link_inertia_kg_m2`]). Analytic
-    /// models that are compared with the simulation use this too.
+    /// The parameters of `cfg`'s world, every leg in contact.
+    pub fn from_config(cfg: &EnvConfig) -> Self {
+        Self {
+            model: RobotModel::new(&cfg.robot),
+            contact: cfg.contact.clone(),
+            sim: cfg.sim.clone(),
+            joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
+            leg_contact_enabled: [true; NUM_LEGS],
+        }
+    }
+
+    /// Principal inertia of link `link` as the configured backend simulates it, kg m^2: the
+    /// config's, each moment raised to at least `sim.min_link_inertia_kg_m2` (see
+    /// [`SimConfig::min_link_inertia_kg_m2`]); on rapier plus the reflected rotor inertia
+    /// about the link's proximal joint axis (the reduced backend carries it as joint armature
+    /// instead). Analytic models that are compared with the simulation use this too.
     pub fn simulated_inertia_diag_kg_m2(&self, link: usize) -> [f64; 3] {
         let mut inertia = self.model.link_inertial(link).inertia_diag_kg_m2;
-        if link > 0 {
+        if link > 0 && self.sim.backend == Backend::Rapier {
             let axis = RobotModel::joint_axis_in_child((link - 1) % crate::robot::JOINTS_PER_LEG);
             for (k, i) in inertia.iter_mut().enumerate() {
                 *i += self.joint_armature_kg_m2 * axis[k].abs();

@@ -19,13 +19,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _native
+from .analysis import _f64
 from .config import build_config
 
 __all__ = ["reduced_model", "reduced_dynamics"]
-
-
-def _f64(x: ArrayLike) -> NDArray[np.float64]:
-    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def reduced_model(**config: Any) -> dict[str, Any]:

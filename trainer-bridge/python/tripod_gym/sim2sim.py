@@ -54,18 +54,20 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
         config.setdefault("config", (run / "config.toml").read_text())
     envs = {b: TripodEnv(task=task, sim_backend=b, **config) for b in ("reduced", "rapier")}
     dt = 1.0 / float(envs["reduced"].metadata["render_fps"])
+    trained = npz_policy(run / "policy.npz") if run.is_dir() else None
     rows = []
     for ep in range(episodes):
         ep_seed = seed + ep
         acts: dict[str, Policy]
-        if policy == "zero":
+        if trained is not None:
+            acts = {b: trained for b in envs}
+        elif policy == "zero":
             acts = {b: (lambda o: np.zeros(9, np.float32)) for b in envs}
         elif policy == "random":
             rngs = {b: np.random.default_rng(ep_seed) for b in envs}
             acts = {b: (lambda o, r=rngs[b]: r.uniform(-1, 1, 9).astype(np.float32)) for b in envs}
         else:
-            act = npz_policy(run / "policy.npz")
-            acts = {b: act for b in envs}
+            raise ValueError(f"policy {policy!r}: a run folder, 'zero' or 'random'")
         traj: dict[str, list[np.ndarray]] = {b: [] for b in envs}
         out: dict[str, dict[str, Any]] = {}
         for b, env in envs.items():

@@ -147,31 +147,22 @@ impl Problem {
         if self.n == 0 {
             return lambda;
         }
-        let tol = 1e-12;
-        // Fast path, the usual case in stance: every row active and the answer pushes and
-        // sticks.
-        if self.solve_all(&mut lambda)
-            && (0..self.n)
-                .all(|i| !self.is_unilateral(i) || lambda[i] >= -tol * (1.0 + self.r[i].abs()))
-            && self.friction_holds(&lambda)
-        {
-            return lambda;
-        }
         // Active sets on contact status (off, sticking, sliding in a direction), each try one
-        // small linear solve; sliding directions follow the tangential velocity (a fixed
-        // point that settles in a few iterations for a handful of contacts).
+        // small linear solve. The first try, every row sticking, is symmetric positive
+        // definite and solved by Cholesky: in stance it is the answer. Sliding directions
+        // follow the tangential velocity (a fixed point that settles in a few iterations for
+        // a handful of contacts).
         let mut status = [Status::Stick; MAX_ROWS];
         let mut damping = [(1.0, 0.0); MAX_ROWS];
+        let mut solved = self.solve_all(&mut lambda);
         for _ in 0..MAX_STATUS_ITERATIONS {
-            if !self.solve_status(&status, &mut lambda) {
+            if !solved {
                 break;
             }
-            match self.next_status(&mut status, &mut damping, &lambda) {
-                Verdict::Solved => {
-                    return lambda;
-                }
-                Verdict::Changed => {}
+            if let Verdict::Solved = self.next_status(&mut status, &mut damping, &lambda) {
+                return lambda;
             }
+            solved = self.solve_status(&status, &mut lambda);
         }
         self.project_all(&mut lambda);
         self.pgs(&mut lambda);
@@ -336,21 +327,6 @@ impl Problem {
         } else {
             Verdict::Solved
         }
-    }
-
-    fn friction_holds(&self, lambda: &[f64; MAX_ROWS]) -> bool {
-        (0..self.n).all(|i| {
-            if self.kind[i] != RowKind::Normal {
-                return true;
-            }
-            let mut t2 = 0.0;
-            for k in self.group_of(i) {
-                if k != i {
-                    t2 += lambda[k] * lambda[k];
-                }
-            }
-            t2.sqrt() <= self.mu * lambda[i] * (1.0 + 1e-12) + 1e-15
-        })
     }
 
     fn project_all(&self, lambda: &mut [f64; MAX_ROWS]) {

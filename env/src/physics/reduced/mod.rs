@@ -70,20 +70,13 @@ struct PointSpec {
     radius_m: f64,
 }
 
-/// The kinematic tree the reduced backend simulates for `params`: the config's link
-/// inertias raised to the inertia floor, and the rotor inertia as joint armature on `M`'s
-/// diagonal (not on the links, as rapier's maximal-coordinate model must carry it).
+/// The kinematic tree the reduced backend simulates for `params`: the link inertias of
+/// [`PhysicsParams::simulated_inertia_diag_kg_m2`], and the rotor inertia as joint armature on
+/// `M`'s diagonal (not on the links, as rapier's maximal-coordinate model must carry it).
 pub fn tree_model(params: &PhysicsParams) -> TreeModel {
-    let model = &params.model;
-    let floor = params.sim.min_link_inertia_kg_m2;
     TreeModel::new(
-        model,
-        |link| {
-            model
-                .link_inertial(link)
-                .inertia_diag_kg_m2
-                .map(|i| i.max(floor))
-        },
+        &params.model,
+        |link| params.simulated_inertia_diag_kg_m2(link),
         params.joint_armature_kg_m2,
         params.sim.gravity_m_per_s2,
     )
@@ -244,11 +237,6 @@ impl ReducedBackend {
         backend
     }
 
-    /// The tree model (for analysis and tests).
-    pub fn tree(&self) -> &TreeModel {
-        &self.tree
-    }
-
     /// The generalised velocity (Pinocchio's free-flyer convention, see [`dynamics`]).
     pub fn generalized_velocity(&self) -> &VecV {
         &self.v
@@ -258,13 +246,9 @@ impl ReducedBackend {
     pub fn energy_j(&self) -> f64 {
         let kin = self.full_kinematics();
         let m = self.tree.mass_matrix(&kin);
-        let mut potential = 0.0;
-        for (link, inertia) in self.tree.inertia.iter().enumerate() {
-            // Mass-weighted centre-of-mass height: m z_origin + (R m c).z.
-            potential += inertia.mass_kg * self.kin.world_pos[link].z
-                + (self.kin.world_rot[link] * inertia.first_moment_kg_m).z;
-        }
-        0.5 * self.v.dot(&(m * self.v)) + self.tree.gravity_m_per_s2 * potential
+        let mass: f64 = self.tree.inertia.iter().map(|i| i.mass_kg).sum();
+        let potential = mass * self.tree.gravity_m_per_s2 * self.state.com_in_world_m.z;
+        0.5 * self.v.dot(&(m * self.v)) + potential
     }
 
     /// The world-frame contact point and body of point `p`: the sphere's lowest point, or for
