@@ -110,6 +110,38 @@ pub struct TripodEnv {
     obs: Vec<f32>,
     info: [f64; INFO_DIM],
     leg_contact_enabled: [bool; NUM_LEGS],
+    episode_rng: RngState,
+    joint_effort_nm: [f64; NUM_JOINTS],
+}
+
+/// The full state of an env's random generator (ChaCha8: key, stream, position). Captured at
+/// the start of every reset, it makes any episode replayable, also one that continued the
+/// generator of the episode before it rather than starting from a seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct RngState {
+    /// The 256-bit key.
+    pub key: [u8; 32],
+    /// The stream number.
+    pub stream: u64,
+    /// Position in the stream, in 32-bit words.
+    pub word_pos: u128,
+}
+
+impl RngState {
+    fn of(rng: &ChaCha8Rng) -> Self {
+        Self {
+            key: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos(),
+        }
+    }
+
+    fn to_rng(self) -> ChaCha8Rng {
+        let mut rng = ChaCha8Rng::from_seed(self.key);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(self.word_pos);
+        rng
+    }
 }
 
 impl TripodEnv {
@@ -139,6 +171,8 @@ impl TripodEnv {
             next_push_secs: f64::INFINITY,
             info: [0.0; INFO_DIM],
             leg_contact_enabled: [true; NUM_LEGS],
+            episode_rng: RngState::default(),
+            joint_effort_nm: [0.0; NUM_JOINTS],
         })
     }
 
@@ -181,6 +215,31 @@ impl TripodEnv {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
+        self.reset_from_rng(obs_out)
+    }
+
+    /// Starts an episode with the generator set to `state` (as [`TripodEnv::episode_rng_state`]
+    /// reported for a recorded episode): the episode then replays bit for bit under the same
+    /// config and actions.
+    pub fn reset_with_rng_state(&mut self, state: RngState, obs_out: &mut [f32]) -> Result<()> {
+        if obs_out.len() != self.layout.dim {
+            return Err(Error::BufferSize {
+                name: "observation",
+                expected: self.layout.dim,
+                actual: obs_out.len(),
+            });
+        }
+        self.rng = state.to_rng();
+        self.reset_from_rng(obs_out)
+    }
+
+    /// The generator's state at the start of the current episode's reset.
+    pub fn episode_rng_state(&self) -> RngState {
+        self.episode_rng
+    }
+
+    fn reset_from_rng(&mut self, obs_out: &mut [f32]) -> Result<()> {
+        self.episode_rng = RngState::of(&self.rng);
         self.episode = sample_episode(&self.base_cfg, &mut self.rng);
         let cfg = &self.episode.config;
         self.model = RobotModel::new(&cfg.robot);
@@ -250,6 +309,7 @@ impl TripodEnv {
         backend.step(&drive, None);
         self.physics = Some(backend);
         self.last_action = [0.0; NUM_JOINTS];
+        self.joint_effort_nm = [0.0; NUM_JOINTS];
         self.elapsed_steps = 0;
         self.episode_running = true;
         let dr = &cfg.randomization;
@@ -396,11 +456,17 @@ impl TripodEnv {
             let result = catch_unwind(AssertUnwindSafe(|| {
                 let (drive, power) = self.drive(&applied, physics.state());
                 physics.step(&drive, if k == 0 { push } else { None });
-                (power, physics.state().is_sane())
+                (drive, power, physics.state().is_sane())
             }));
             match result {
-                Ok((power, sane)) => {
+                Ok((drive, power, sane)) => {
                     energy_j += power * dt;
+                    // The damping is implicit: its torque acts on the end-of-step velocity.
+                    let qd = &physics.state().joint_vel_rad_per_s;
+                    for j in 0..NUM_JOINTS {
+                        self.joint_effort_nm[j] =
+                            drive.torque_nm[j] - drive.damping_nm_s_per_rad[j] * qd[j];
+                    }
                     if !sane {
                         fault = true;
                         break;
@@ -455,6 +521,12 @@ impl TripodEnv {
         };
         obs_out.copy_from_slice(&self.obs);
         Ok(outcome)
+    }
+
+    /// Torque each motor applied at its joint in the last physics step, N m ([`JOINT_NAMES`]
+    /// order; zero before the first step of an episode).
+    pub fn joint_effort_nm(&self) -> &[f64; NUM_JOINTS] {
+        &self.joint_effort_nm
     }
 
     /// Whether an episode is running (false before the first reset and after an episode end).

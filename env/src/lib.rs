@@ -42,7 +42,7 @@ mod validate;
 pub mod vec_env;
 
 pub use config::{ActionBounds, Backend, ContactConfig, EnvConfig, SimConfig};
-pub use env::{StepOutcome, TripodEnv, INFO_FIELDS};
+pub use env::{RngState, StepOutcome, TripodEnv, INFO_FIELDS};
 pub use error::{Error, Result};
 pub use motor::{ControlMode, MotorConfig, MotorPreset};
 pub use randomization::RandomizationConfig;

@@ -16,7 +16,7 @@
 use rayon::prelude::*;
 
 use crate::config::EnvConfig;
-use crate::env::{checked_action, StepOutcome, TripodEnv, INFO_DIM};
+use crate::env::{checked_action, RngState, StepOutcome, TripodEnv, INFO_DIM};
 use crate::error::{Error, Result};
 use crate::robot::NUM_JOINTS;
 
@@ -37,6 +37,7 @@ pub enum AutoresetMode {
 struct Slot {
     outcome: StepOutcome,
     has_final: bool,
+    was_reset: bool,
     error: Option<Error>,
 }
 
@@ -59,6 +60,9 @@ pub struct VecBuffers {
     pub final_observations: Vec<f32>,
     /// `num_envs`: `final_observations` row is valid.
     pub has_final: Vec<bool>,
+    /// `num_envs`: the last `step` started a new episode in this env (next-step mode: the row
+    /// is the reset, its action was ignored; same-step mode: equals `has_final`).
+    pub reset_in_step: Vec<bool>,
     /// `num_envs x INFO_DIM` diagnostics ([`crate::env::INFO_FIELDS`]).
     pub info: Vec<f64>,
     /// `num_envs x INFO_DIM` diagnostics of the terminal step (same-step mode).
@@ -147,6 +151,7 @@ impl VecEnv {
             reward_terms: vec![0.0; num_envs * num_terms],
             final_observations: vec![0.0; num_envs * obs_dim],
             has_final: vec![false; num_envs],
+            reset_in_step: vec![false; num_envs],
             info: vec![0.0; num_envs * INFO_DIM],
             final_info: vec![0.0; num_envs * INFO_DIM],
         };
@@ -265,9 +270,32 @@ impl VecEnv {
                 b.truncated[i] = false;
                 b.physics_fault[i] = false;
                 b.has_final[i] = false;
+                b.reset_in_step[i] = false;
                 b.reward_terms[i * self.num_terms..(i + 1) * self.num_terms].fill(0.0);
             }
         }
+        Ok(())
+    }
+
+    /// Resets env `i` with its generator set to `state` (a recorded episode's
+    /// [`TripodEnv::episode_rng_state`]): the episode then replays bit for bit.
+    pub fn reset_env_with_rng_state(&mut self, i: usize, state: RngState) -> Result<()> {
+        let n = self.envs.len();
+        if i >= n {
+            return Err(Error::invalid("env_index", i, "is not below num_envs"));
+        }
+        let d = self.obs_dim;
+        let b = &mut self.buffers;
+        self.envs[i].reset_with_rng_state(state, &mut b.observations[i * d..(i + 1) * d])?;
+        b.info[i * INFO_DIM..(i + 1) * INFO_DIM].copy_from_slice(self.envs[i].info());
+        self.pending_reset[i] = false;
+        b.rewards[i] = 0.0;
+        b.terminated[i] = false;
+        b.truncated[i] = false;
+        b.physics_fault[i] = false;
+        b.has_final[i] = false;
+        b.reset_in_step[i] = false;
+        b.reward_terms[i * self.num_terms..(i + 1) * self.num_terms].fill(0.0);
         Ok(())
     }
 
@@ -316,6 +344,7 @@ impl VecEnv {
                         *slot = Slot::default();
                         if *pending {
                             *pending = false;
+                            slot.was_reset = true;
                             terms.fill(0.0);
                             if let Err(e) = env.reset(None, obs) {
                                 slot.error = Some(e);
@@ -340,6 +369,7 @@ impl VecEnv {
                                     final_obs.copy_from_slice(obs);
                                     final_info.copy_from_slice(info);
                                     slot.has_final = true;
+                                    slot.was_reset = true;
                                     if let Err(e) = env.reset(None, obs) {
                                         slot.error = Some(e);
                                     }
@@ -361,6 +391,7 @@ impl VecEnv {
             b.truncated[i] = slot.outcome.truncated;
             b.physics_fault[i] = slot.outcome.physics_fault;
             b.has_final[i] = slot.has_final;
+            b.reset_in_step[i] = slot.was_reset;
         }
         Ok(())
     }

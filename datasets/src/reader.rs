@@ -1,0 +1,333 @@
+//! Reading recordings back: episodes with their arrays, from one file or many shards.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use prost::Message;
+use tripod_env::RngState;
+
+use crate::error::{Error, Result};
+use crate::schema::{self, from_bytes, EpisodeEnd, EpisodeStart, VecStep};
+use crate::RecordingInfo;
+
+/// One complete episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    /// Id, unique within the recording.
+    pub episode_id: u64,
+    /// The env of the vector it ran in.
+    pub env_index: usize,
+    /// The reset's seed, if it had one.
+    pub seed: Option<u64>,
+    /// The generator's state at the reset (replays the episode with the config and actions).
+    pub rng_state: RngState,
+    /// f32 [T + 1, D]: the first observation, then one per step.
+    pub observations: Vec<f32>,
+    /// f32 [T, A].
+    pub actions: Vec<f32>,
+    /// f32 [T].
+    pub rewards: Vec<f32>,
+    /// f32 [T, K].
+    pub reward_terms: Vec<f32>,
+    /// [T].
+    pub terminations: Vec<bool>,
+    /// [T].
+    pub truncations: Vec<bool>,
+    /// [T].
+    pub physics_faults: Vec<bool>,
+    /// f64 [T + 1, I]: diagnostics after the reset, then after each step.
+    pub infos: Vec<f64>,
+    /// The end record.
+    pub end: EpisodeEnd,
+}
+
+impl Episode {
+    /// Number of transitions T.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Whether the episode has no transition.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+}
+
+/// A recording read back.
+#[derive(Clone, Debug)]
+pub struct Recording {
+    /// The recording's description (from the first file).
+    pub info: RecordingInfo,
+    /// The full env config, TOML.
+    pub config_toml: String,
+    /// Complete episodes, in the order they ended.
+    pub episodes: Vec<Episode>,
+    /// Episodes that started but did not end in the files read.
+    pub incomplete_episodes: usize,
+    /// Messages per channel topic, over all files.
+    pub message_counts: BTreeMap<String, u64>,
+}
+
+/// The `.mcap` files of `path`: the file itself, or a directory's files in name order.
+pub fn recording_files(path: impl AsRef<Path>) -> Result<Vec<PathBuf>> {
+    let path = path.as_ref();
+    if path.is_dir() {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+            .map_err(|e| Error::io(path, "listing directory", e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(Error::format(path, "no .mcap files in this directory"));
+        }
+        Ok(files)
+    } else if path.exists() {
+        Ok(vec![path.to_path_buf()])
+    } else {
+        Err(Error::io(
+            path,
+            "opening",
+            std::io::Error::from(std::io::ErrorKind::NotFound),
+        ))
+    }
+}
+
+/// Reads the description and config of one file (from its metadata records).
+pub fn read_info(path: &Path, bytes: &[u8]) -> Result<(RecordingInfo, String)> {
+    let summary = mcap::Summary::read(bytes)
+        .map_err(|e| Error::mcap(path, e))?
+        .ok_or_else(|| {
+            Error::format(
+                path,
+                "the file has no summary (was the writer killed? `tripod recover` rebuilds it)",
+            )
+        })?;
+    let mut info = None;
+    let mut config = None;
+    for idx in &summary.metadata_indexes {
+        if idx.name == schema::METADATA_RECORDING || idx.name == schema::METADATA_CONFIG {
+            let m = mcap::read::metadata(bytes, idx).map_err(|e| Error::mcap(path, e))?;
+            if idx.name == schema::METADATA_RECORDING {
+                info = Some(RecordingInfo::from_metadata(path, &m.metadata)?);
+            } else {
+                config = m.metadata.get("toml").cloned();
+            }
+        }
+    }
+    let info = info.ok_or_else(|| {
+        Error::format(
+            path,
+            format!(
+                "no `{}` metadata record: not a tripod-gym recording",
+                schema::METADATA_RECORDING
+            ),
+        )
+    })?;
+    let config = config.ok_or_else(|| {
+        Error::format(
+            path,
+            format!("no `{}` metadata record", schema::METADATA_CONFIG),
+        )
+    })?;
+    Ok((info, config))
+}
+
+#[derive(Default)]
+struct Partial {
+    start: Option<EpisodeStart>,
+    observations: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    reward_terms: Vec<f32>,
+    terminations: Vec<bool>,
+    truncations: Vec<bool>,
+    physics_faults: Vec<bool>,
+    infos: Vec<f64>,
+}
+
+/// Reads every complete episode of a recording (a file, or a directory of shards read in name
+/// order; episodes may span shards). Checks the format version, the schemas, the chunk CRCs
+/// and every array's size.
+pub fn read_recording(path: impl AsRef<Path>) -> Result<Recording> {
+    let files = recording_files(path)?;
+    let mut first: Option<(RecordingInfo, String)> = None;
+    let mut partial: HashMap<u64, Partial> = HashMap::new();
+    let mut episodes = Vec::new();
+    let mut counts = BTreeMap::new();
+    for file in &files {
+        let bytes = std::fs::read(file).map_err(|e| Error::io(file, "reading", e))?;
+        let (info, config) = read_info(file, &bytes)?;
+        let info = match &first {
+            None => {
+                first = Some((info.clone(), config));
+                info
+            }
+            Some((i0, _)) => {
+                if i0.num_envs != info.num_envs || i0.observation_dim != info.observation_dim {
+                    return Err(Error::format(
+                        file,
+                        "shard's env count or observation size differs from the first shard's",
+                    ));
+                }
+                info
+            }
+        };
+        let (n, d, a) = (info.num_envs, info.observation_dim, info.action_dim);
+        let (k, ni) = (info.reward_terms.len(), info.info_fields.len());
+        let stream = mcap::MessageStream::new_with_options(
+            &bytes,
+            mcap::read::Options::ValidateChunkCrcs.into(),
+        )
+        .map_err(|e| Error::mcap(file, e))?;
+        let mut index_on: HashMap<String, u64> = HashMap::new();
+        for msg in stream {
+            let msg = msg.map_err(|e| Error::mcap(file, e))?;
+            let topic = msg.channel.topic.clone();
+            let index = {
+                let c = index_on.entry(topic.clone()).or_default();
+                *c += 1;
+                *c - 1
+            };
+            *counts.entry(topic.clone()).or_insert(0) += 1;
+            let schema_name = msg.channel.schema.as_ref().map(|s| s.name.clone());
+            let decode_err = |m: String| Error::Decode {
+                path: file.clone(),
+                topic: topic.clone(),
+                index,
+                message: m,
+            };
+            let expect_schema = |want: &str| -> Result<()> {
+                let got = schema_name.clone().unwrap_or_default();
+                if got != schema::schema_name(want) {
+                    return Err(Error::UnknownSchema {
+                        path: file.clone(),
+                        topic: topic.clone(),
+                        schema: got,
+                        encoding: msg
+                            .channel
+                            .schema
+                            .as_ref()
+                            .map(|s| s.encoding.clone())
+                            .unwrap_or_default(),
+                    });
+                }
+                Ok(())
+            };
+            match topic.as_str() {
+                schema::TOPIC_EPISODE_START => {
+                    expect_schema("EpisodeStart")?;
+                    let s = EpisodeStart::decode(msg.data.as_ref())
+                        .map_err(|e| decode_err(e.to_string()))?;
+                    let obs = from_bytes::<f32>(&s.observation, d)
+                        .ok_or_else(|| decode_err(format!("observation is not {d} f32")))?;
+                    let inf = from_bytes::<f64>(&s.info, ni)
+                        .ok_or_else(|| decode_err(format!("info is not {ni} f64")))?;
+                    if s.rng_key.len() != 32 {
+                        return Err(decode_err("rng_key is not 32 bytes".into()));
+                    }
+                    partial.insert(
+                        s.episode_id,
+                        Partial {
+                            observations: obs,
+                            infos: inf,
+                            start: Some(s),
+                            ..Default::default()
+                        },
+                    );
+                }
+                schema::TOPIC_STEP => {
+                    expect_schema("VecStep")?;
+                    let s = VecStep::decode(msg.data.as_ref())
+                        .map_err(|e| decode_err(e.to_string()))?;
+                    let dims = (s.num_envs as usize, s.observation_dim as usize);
+                    if dims != (n, d) || s.action_dim as usize != a {
+                        return Err(decode_err("array sizes differ from the metadata".into()));
+                    }
+                    let bad = |f: &str| decode_err(format!("{f} has the wrong size"));
+                    let ids =
+                        from_bytes::<u64>(&s.episode_ids, n).ok_or_else(|| bad("episode_ids"))?;
+                    let obs = from_bytes::<f32>(&s.observations, n * d)
+                        .ok_or_else(|| bad("observations"))?;
+                    let act = from_bytes::<f32>(&s.actions, n * a).ok_or_else(|| bad("actions"))?;
+                    let rew = from_bytes::<f32>(&s.rewards, n).ok_or_else(|| bad("rewards"))?;
+                    let terms = from_bytes::<f32>(&s.reward_terms, n * k)
+                        .ok_or_else(|| bad("reward_terms"))?;
+                    let infos = from_bytes::<f64>(&s.infos, n * ni).ok_or_else(|| bad("infos"))?;
+                    for (name, f) in [
+                        ("transition", &s.transition),
+                        ("terminated", &s.terminated),
+                        ("truncated", &s.truncated),
+                        ("physics_fault", &s.physics_fault),
+                    ] {
+                        if f.len() != n {
+                            return Err(bad(name));
+                        }
+                    }
+                    for i in 0..n {
+                        if s.transition[i] == 0 {
+                            continue;
+                        }
+                        // Rows of episodes that started before the files read are skipped.
+                        let Some(p) = partial.get_mut(&ids[i]) else {
+                            continue;
+                        };
+                        p.observations.extend_from_slice(&obs[i * d..(i + 1) * d]);
+                        p.actions.extend_from_slice(&act[i * a..(i + 1) * a]);
+                        p.rewards.push(rew[i]);
+                        p.reward_terms.extend_from_slice(&terms[i * k..(i + 1) * k]);
+                        p.terminations.push(s.terminated[i] != 0);
+                        p.truncations.push(s.truncated[i] != 0);
+                        p.physics_faults.push(s.physics_fault[i] != 0);
+                        p.infos.extend_from_slice(&infos[i * ni..(i + 1) * ni]);
+                    }
+                }
+                schema::TOPIC_EPISODE_END => {
+                    expect_schema("EpisodeEnd")?;
+                    let e = EpisodeEnd::decode(msg.data.as_ref())
+                        .map_err(|e| decode_err(e.to_string()))?;
+                    let Some(p) = partial.remove(&e.episode_id) else {
+                        continue;
+                    };
+                    let s = p.start.expect("partials are made from starts");
+                    if p.rewards.len() != e.length as usize {
+                        return Err(decode_err(format!(
+                            "episode {} has {} transitions, its end says {}",
+                            e.episode_id,
+                            p.rewards.len(),
+                            e.length
+                        )));
+                    }
+                    episodes.push(Episode {
+                        episode_id: e.episode_id,
+                        env_index: s.env_index as usize,
+                        seed: s.has_seed.then_some(s.seed),
+                        rng_state: RngState {
+                            key: s.rng_key.as_slice().try_into().expect("checked at start"),
+                            stream: s.rng_stream,
+                            word_pos: (s.rng_word_pos_hi as u128) << 64 | s.rng_word_pos_lo as u128,
+                        },
+                        observations: p.observations,
+                        actions: p.actions,
+                        rewards: p.rewards,
+                        reward_terms: p.reward_terms,
+                        terminations: p.terminations,
+                        truncations: p.truncations,
+                        physics_faults: p.physics_faults,
+                        infos: p.infos,
+                        end: e,
+                    });
+                }
+                _ => {}
+            }
+        }
+    }
+    let (info, config_toml) = first.expect("at least one file was read");
+    Ok(Recording {
+        info,
+        config_toml,
+        episodes,
+        incomplete_episodes: partial.len(),
+        message_counts: counts,
+    })
+}
