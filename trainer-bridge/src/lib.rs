@@ -2,13 +2,14 @@
 //!
 //! This crate only converts types (numpy arrays, dicts, exceptions) and releases the GIL
 //! around simulation work; it holds no physics. Its modules mirror `tripod-env`'s one to one:
-//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`] and [`error`]. No Rust panic reaches Python: every entry
+//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
 //! point runs under [`error::guard`], which turns a panic into `tripod_gym.InternalError`.
 
 use pyo3::prelude::*;
 
 pub mod analysis;
 pub mod config;
+pub mod datasets;
 pub mod env;
 pub mod error;
 pub mod physics;
@@ -21,6 +22,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     config::register(m)?;
     analysis::register(m)?;
     physics::register(m)?;
+    datasets::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;

@@ -11,8 +11,16 @@ use pyo3::prelude::*;
 use tripod_env::vec_env::VecBuffers;
 use tripod_env::{AutoresetMode, Seeds, VecEnv, INFO_FIELDS, NUM_JOINTS};
 
+use tripod_datasets::{Recorder, RecorderOptions, WriterOptions};
+
 use crate::config::parse;
+use crate::datasets::{dataset_error_to_py, parse_compression};
 use crate::error::{guard, raise, to_py};
+
+/// `(episodes, steps, messages, message_bytes, stall_secs)`.
+type RecordingStats = (u64, u64, u64, u64, f64);
+/// `(files, messages, message_bytes, file_bytes, stall_secs)`.
+type RecordingSummary = (Vec<String>, u64, u64, u64, f64);
 
 const INFO_DIM: usize = INFO_FIELDS.len();
 
@@ -47,6 +55,8 @@ pub struct NativeVecEnv {
 
 struct Inner {
     vec: VecEnv,
+    /// Where resets and steps are recorded, between `start_recording` and `stop_recording`.
+    recorder: Option<Recorder>,
     /// Process that built the worker pool: a forked child has no workers and rebuilds it.
     pool_pid: u32,
 }
@@ -72,7 +82,7 @@ impl NativeVecEnv {
     fn with_inner<T: Send>(
         &self,
         py: Python<'_>,
-        f: impl FnOnce(&mut VecEnv) -> tripod_env::Result<T> + Send,
+        f: impl FnOnce(&mut Inner) -> Result<T, tripod_datasets::Error> + Send,
     ) -> PyResult<T> {
         let threads = self.num_threads;
         py.detach(|| {
@@ -82,9 +92,9 @@ impl NativeVecEnv {
                 inner.vec.set_num_threads(Some(threads))?;
                 inner.pool_pid = pid;
             }
-            f(&mut inner.vec)
+            f(&mut inner)
         })
-        .map_err(|e| to_py(py, e))
+        .map_err(|e| dataset_error_to_py(py, e))
     }
 
     /// Moves a row-major buffer into a `rows x cols` numpy array (no second copy).
@@ -134,6 +144,7 @@ impl NativeVecEnv {
                 reward_terms: vec.reward_terms().to_vec(),
                 inner: Mutex::new(Inner {
                     vec,
+                    recorder: None,
                     pool_pid: std::process::id(),
                 }),
                 config_toml,
@@ -185,14 +196,17 @@ impl NativeVecEnv {
     ) -> PyResult<ResetArrays<'py>> {
         guard(py, || {
             let mask: Option<Vec<bool>> = mask.map(|m| m.as_array().to_vec());
-            let (obs, info) = self.with_inner(py, |vec| {
+            let (obs, info) = self.with_inner(py, |inner| {
                 let s = match (&seeds, seed) {
                     (Some(list), _) => Seeds::List(list),
                     (None, Some(s)) => Seeds::Base(s),
                     (None, None) => Seeds::Continue,
                 };
-                vec.reset_masked(mask.as_deref(), s)?;
-                let b = vec.buffers();
+                inner.vec.reset_masked(mask.as_deref(), s)?;
+                if let Some(r) = inner.recorder.as_mut() {
+                    r.record_reset(&inner.vec, mask.as_deref(), s)?;
+                }
+                let b = inner.vec.buffers();
                 Ok((b.observations.clone(), b.info.clone()))
             })?;
             Ok((
@@ -229,9 +243,12 @@ impl NativeVecEnv {
             // could write into the caller's array between the core's checks and its use.
             let owned: Vec<f32> = actions.as_array().iter().copied().collect();
             let flat: &[f32] = &owned;
-            let b: VecBuffers = self.with_inner(py, |vec| {
-                vec.step(flat)?;
-                Ok(vec.buffers().clone())
+            let b: VecBuffers = self.with_inner(py, |inner| {
+                inner.vec.step(flat)?;
+                if let Some(r) = inner.recorder.as_mut() {
+                    r.record_step(&inner.vec, flat)?;
+                }
+                Ok(inner.vec.buffers().clone())
             })?;
             let any_final = b.has_final.iter().any(|&f| f);
             Ok((
@@ -249,6 +266,104 @@ impl NativeVecEnv {
         })
     }
 
+    /// Starts recording every reset and step to MCAP at `path` (a file; with `shard=True` a
+    /// directory of `rollout-NNNNN.mcap` shards). `heavy_envs`: envs with the 3D and joint
+    /// channels. `policy`: the policy's identity, stored in the metadata. `metadata`: extra
+    /// metadata entries. The file is created here: a bad path fails before any stepping.
+    #[pyo3(signature = (path, *, heavy_envs=vec![0], policy="unknown".to_string(), compression="zstd", shard=false, shard_max_mb=None, shard_max_episodes=None, metadata=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn start_recording(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        heavy_envs: Vec<usize>,
+        policy: String,
+        compression: &str,
+        shard: bool,
+        shard_max_mb: Option<u64>,
+        shard_max_episodes: Option<u64>,
+        metadata: Option<std::collections::BTreeMap<String, String>>,
+    ) -> PyResult<()> {
+        guard(py, || {
+            let compression = parse_compression(py, compression)?;
+            self.with_inner(py, |inner| {
+                if inner.recorder.is_some() {
+                    return Err(tripod_datasets::Error::Invalid {
+                        name: "recording",
+                        value: path.display().to_string(),
+                        reason: "already recording; call stop_recording first".into(),
+                    });
+                }
+                let opts = WriterOptions::new()
+                    .compression(compression)
+                    .shard_max_bytes(shard_max_mb.map(|m| m << 20));
+                let writer = if shard {
+                    opts.create_shards(&path, "rollout")?
+                } else {
+                    opts.create(&path)?
+                };
+                let mut ro = RecorderOptions::new()
+                    .heavy_envs(heavy_envs)
+                    .policy(policy)
+                    .shard_max_episodes(shard_max_episodes);
+                for (k, v) in metadata.unwrap_or_default() {
+                    ro = ro.metadata(k, v);
+                }
+                let recorder = Recorder::new(writer, &inner.vec, ro)?;
+                inner.recorder = Some(recorder);
+                Ok(())
+            })
+        })
+    }
+
+    /// Whether a recording is running.
+    #[getter]
+    fn recording(&self, py: Python<'_>) -> PyResult<bool> {
+        self.with_inner(py, |inner| Ok(inner.recorder.is_some()))
+    }
+
+    /// The running recording's counters: `episodes`, `steps`, `messages`, `message_bytes`,
+    /// `stall_secs` (None when not recording).
+    fn recording_stats(&self, py: Python<'_>) -> PyResult<Option<RecordingStats>> {
+        self.with_inner(py, |inner| {
+            Ok(inner.recorder.as_ref().map(|r| {
+                let s = r.stats();
+                (
+                    r.episodes_completed(),
+                    r.steps(),
+                    s.messages,
+                    s.message_bytes,
+                    s.stall_secs,
+                )
+            }))
+        })
+    }
+
+    /// Finishes the recording (summary and index written; episodes still running are not part
+    /// of it) and returns `(files, messages, message_bytes, file_bytes, stall_secs)`.
+    fn stop_recording(&self, py: Python<'_>) -> PyResult<RecordingSummary> {
+        guard(py, || {
+            self.with_inner(py, |inner| {
+                let r = inner
+                    .recorder
+                    .take()
+                    .ok_or_else(|| tripod_datasets::Error::Invalid {
+                        name: "recording",
+                        value: "none".into(),
+                        reason: "no recording is running".into(),
+                    })?;
+                let s = r.finish()?;
+                Ok((
+                    s.files.iter().map(|f| f.display().to_string()).collect(),
+                    s.stats.messages,
+                    s.stats.message_bytes,
+                    s.file_bytes,
+                    s.stats.stall_secs,
+                ))
+            })
+        })
+    }
+
     /// Rebuilds the worker pool with `num_threads` threads (results do not change).
     fn set_num_threads(&mut self, py: Python<'_>, num_threads: usize) -> PyResult<()> {
         if num_threads == 0 {
@@ -260,7 +375,9 @@ impl NativeVecEnv {
             ));
         }
         guard(py, || {
-            self.with_inner(py, |vec| vec.set_num_threads(Some(num_threads)))?;
+            self.with_inner(py, |inner| {
+                Ok(inner.vec.set_num_threads(Some(num_threads))?)
+            })?;
             self.num_threads = num_threads;
             Ok(())
         })

@@ -24,6 +24,9 @@ __all__ = [
     "InternalError",
     "AnalysisError",
     "SeedError",
+    "RecordingError",
+    "CorruptRecordingError",
+    "RecordingVersionError",
 ]
 
 
@@ -91,3 +94,18 @@ class AnalysisError(TripodError, ValueError):
 
 class SeedError(TripodError, ValueError):
     """A seed that is not an integer in [0, 2**64)."""
+
+
+class RecordingError(TripodError):
+    """A recording could not be written, read or replayed: ``path`` names the file."""
+
+    path: str | None = None
+
+
+class CorruptRecordingError(RecordingError, ValueError):
+    """A file that is not a readable tripod-gym recording: truncated, a CRC mismatch, a
+    malformed record, an unknown schema (``schema``), or arrays of the wrong size."""
+
+
+class RecordingVersionError(RecordingError, ValueError):
+    """A recording in a format version this tripod-gym does not read (``found``)."""

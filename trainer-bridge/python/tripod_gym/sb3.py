@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from . import _native
+from .datasets import Recordable
 from .config import build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, TripodError
@@ -65,7 +66,7 @@ class _SubEnvView:
         return None
 
 
-class TripodVecEnv(VecEnv):
+class TripodVecEnv(Recordable, VecEnv):
     """`num_envs` tripods as one stable-baselines3 ``VecEnv``, stepped in one Rust call.
 
     Same-step autoreset as SB3 expects: when env ``i`` ends, ``obs[i]`` is already the reset

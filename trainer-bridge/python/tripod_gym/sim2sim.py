@@ -26,7 +26,8 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def npz_policy(path: Path) -> Policy:
-    """The deterministic actor of a ``policy.npz`` (see :func:`tripod_gym.train.export_policy_npz`)."""
+    """The deterministic actor of a ``policy.npz`` (see :func:`tripod_gym.train.export_policy_npz`),
+    for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``."""
     p = np.load(path)
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -36,7 +37,7 @@ def npz_policy(path: Path) -> Policy:
                         -p["obs_clip"], p["obs_clip"])
         n = int(p["num_layers"])
         for k in range(n):
-            x = p[f"layer{k}_weight"] @ x + p[f"layer{k}_bias"]
+            x = x @ p[f"layer{k}_weight"].T + p[f"layer{k}_bias"]
             if k < n - 1:
                 x = np.tanh(x) if str(p["activation"]) == "Tanh" else np.maximum(x, 0)
         if bool(p["tanh_squash"]):

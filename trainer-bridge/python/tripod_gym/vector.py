@@ -12,6 +12,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from . import _native
+from .datasets import Recordable
 from .config import build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, ShapeError, TripodError
@@ -25,7 +26,7 @@ _MODES = {
 }
 
 
-class TripodVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
     """`num_envs` tripods stepped in parallel by the Rust core (rayon), with the GIL released.
 
     Equivalent, step for step, to ``gymnasium.vector.SyncVectorEnv`` over

@@ -1,0 +1,203 @@
+//! `tripod-datasets` for Python: replay, recovery and the Rust reader (recording itself is
+//! `NativeVecEnv.start_recording`, so it runs inside the same GIL-free call as the step).
+//! Errors map to `tripod_gym.errors`: `RecordingError` and its subclasses.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use tripod_datasets::{Compression, Error};
+
+use crate::error::{guard, raise, to_py};
+
+/// Parses `zstd`, `lz4` or `none`.
+pub fn parse_compression(py: Python<'_>, name: &str) -> PyResult<Compression> {
+    match name {
+        "zstd" => Ok(Compression::Zstd { level: 1 }),
+        "lz4" => Ok(Compression::Lz4),
+        "none" => Ok(Compression::None),
+        other => Err(raise(
+            py,
+            "ConfigError",
+            format!("invalid compression {other:?}: must be zstd, lz4 or none"),
+            &[],
+        )),
+    }
+}
+
+/// Converts a datasets error into the matching Python exception.
+pub fn dataset_error_to_py(py: Python<'_>, err: Error) -> PyErr {
+    let msg = err.to_string();
+    let s = |v: String| -> Py<PyAny> {
+        v.into_pyobject(py)
+            .map(|b| b.into_any().unbind())
+            .unwrap_or_else(|_| py.None())
+    };
+    match err {
+        Error::Env(e) => to_py(py, e),
+        Error::Io { path, .. } => raise(
+            py,
+            "TripodIOError",
+            msg,
+            &[("path", s(path.display().to_string()))],
+        ),
+        Error::Mcap { path, .. } | Error::Decode { path, .. } | Error::Format { path, .. } => {
+            raise(
+                py,
+                "CorruptRecordingError",
+                msg,
+                &[("path", s(path.display().to_string()))],
+            )
+        }
+        Error::UnknownSchema { path, schema, .. } => raise(
+            py,
+            "CorruptRecordingError",
+            msg,
+            &[
+                ("path", s(path.display().to_string())),
+                ("schema", s(schema)),
+            ],
+        ),
+        Error::Version { path, found, .. } => raise(
+            py,
+            "RecordingVersionError",
+            msg,
+            &[("path", s(path.display().to_string())), ("found", s(found))],
+        ),
+        Error::NoSuchEpisode { path, .. } => raise(
+            py,
+            "RecordingError",
+            msg,
+            &[("path", s(path.display().to_string()))],
+        ),
+        Error::Invalid { .. } => raise(py, "ConfigError", msg, &[]),
+        Error::WriterStopped { .. } => raise(py, "RecordingError", msg, &[]),
+    }
+}
+
+/// Replays episode `episode_id` of the recording at `path` (a file or a directory of shards)
+/// and compares it bit for bit. With `out`, records the replay there. Returns a dict:
+/// `episode_id`, `steps`, `matches`, and `mismatch` (None, or step, field, element, recorded,
+/// replayed).
+#[pyfunction]
+#[pyo3(signature = (path, episode_id, out=None))]
+fn replay_episode<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    episode_id: u64,
+    out: Option<std::path::PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    guard(py, || {
+        let report = py
+            .detach(|| {
+                let rec = tripod_datasets::read_recording(&path)?;
+                tripod_datasets::replay_episode(&rec, episode_id, out.as_deref()).map_err(|e| {
+                    match e {
+                        Error::NoSuchEpisode {
+                            episode_id,
+                            available,
+                            ..
+                        } => Error::NoSuchEpisode {
+                            path: path.clone(),
+                            episode_id,
+                            available,
+                        },
+                        e => e,
+                    }
+                })
+            })
+            .map_err(|e| dataset_error_to_py(py, e))?;
+        let d = PyDict::new(py);
+        d.set_item("episode_id", report.episode_id)?;
+        d.set_item("steps", report.steps)?;
+        d.set_item("matches", report.matches())?;
+        match &report.first_mismatch {
+            None => d.set_item("mismatch", py.None())?,
+            Some(m) => {
+                let md = PyDict::new(py);
+                md.set_item("step", m.step)?;
+                md.set_item("field", m.field)?;
+                md.set_item("element", m.element)?;
+                md.set_item("recorded", m.recorded)?;
+                md.set_item("replayed", m.replayed)?;
+                d.set_item("mismatch", md)?;
+            }
+        }
+        Ok(d)
+    })
+}
+
+/// Rebuilds a file whose writer was killed (`tripod recover`). Returns a dict: `messages`,
+/// `chunks`, `metadata_and_attachments`, `input_was_complete`, `stopped_at`.
+#[pyfunction]
+fn recover<'py>(
+    py: Python<'py>,
+    input: std::path::PathBuf,
+    output: std::path::PathBuf,
+) -> PyResult<Bound<'py, PyDict>> {
+    guard(py, || {
+        let r = py
+            .detach(|| tripod_datasets::recover(&input, &output))
+            .map_err(|e| dataset_error_to_py(py, e))?;
+        let d = PyDict::new(py);
+        d.set_item("messages", r.messages)?;
+        d.set_item("chunks", r.chunks)?;
+        d.set_item("metadata_and_attachments", r.metadata_and_attachments)?;
+        d.set_item("input_was_complete", r.input_was_complete)?;
+        d.set_item("stopped_at", r.stopped_at)?;
+        Ok(d)
+    })
+}
+
+fn array2<'py, T: numpy::Element>(
+    py: Python<'py>,
+    data: Vec<T>,
+    cols: usize,
+) -> Bound<'py, numpy::PyArray2<T>> {
+    Array2::from_shape_vec((data.len() / cols.max(1), cols), data)
+        .expect("rows x cols")
+        .into_pyarray(py)
+}
+
+/// The Rust reader's view of a recording (an independent check of the Python reader): a list
+/// of dicts with `episode_id`, `env_index`, `seed`, `observations`, `actions`, `rewards`,
+/// `reward_terms`, `terminations`, `truncations`, `physics_faults`, `infos`.
+#[pyfunction]
+fn read_episodes_native<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    guard(py, || {
+        let rec = py
+            .detach(|| tripod_datasets::read_recording(&path))
+            .map_err(|e| dataset_error_to_py(py, e))?;
+        let (d, a) = (rec.info.observation_dim, rec.info.action_dim);
+        let (k, ni) = (rec.info.reward_terms.len(), rec.info.info_fields.len());
+        rec.episodes
+            .into_iter()
+            .map(|e| {
+                let out = PyDict::new(py);
+                out.set_item("episode_id", e.episode_id)?;
+                out.set_item("env_index", e.env_index)?;
+                out.set_item("seed", e.seed)?;
+                out.set_item("observations", array2(py, e.observations, d))?;
+                out.set_item("actions", array2(py, e.actions, a))?;
+                out.set_item("rewards", PyArray1::from_vec(py, e.rewards))?;
+                out.set_item("reward_terms", array2(py, e.reward_terms, k))?;
+                out.set_item("terminations", PyArray1::from_vec(py, e.terminations))?;
+                out.set_item("truncations", PyArray1::from_vec(py, e.truncations))?;
+                out.set_item("physics_faults", PyArray1::from_vec(py, e.physics_faults))?;
+                out.set_item("infos", array2(py, e.infos, ni))?;
+                Ok(out)
+            })
+            .collect()
+    })
+}
+
+/// Registers this module's functions.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(replay_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(recover, m)?)?;
+    m.add_function(wrap_pyfunction!(read_episodes_native, m)?)?;
+    Ok(())
+}
