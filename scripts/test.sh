@@ -7,5 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup)" >&2; exit 1; }
 cargo test --release
+# The `tripod` binary: the Python suite drives it (rollout, recover, kill tests).
+cargo build --release --bin tripod
 bash scripts/setup-python.sh
 .venv/bin/python -m pytest tests/python -q "$@"

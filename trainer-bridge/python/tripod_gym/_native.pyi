@@ -1,11 +1,12 @@
 """Type stubs of the native module (checked against the built module by mypy.stubtest)."""
 
+import os
 from typing import Any, final
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "reduced_dynamics", "reduced_model", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_simulate", "two_leg_tipping"]
+__all__ = ["INFO_FIELDS", "JOINT_NAMES", "NativeEnv", "NativeVecEnv", "__version__", "bench_batch", "default_config_toml", "leg_forward_kinematics", "leg_inverse_kinematics", "leg_jacobian", "load_config_file", "motor_feasibility", "normalize_config", "observation_layout", "read_episodes_native", "recover", "reduced_dynamics", "reduced_model", "replay_episode", "reward_terms", "split_normal_forces", "stance_statics", "two_leg_simulate", "two_leg_tipping"]
 
 __version__: str
 INFO_FIELDS: list[tuple[str, str]]
@@ -141,3 +142,25 @@ class NativeVecEnv:
         NDArray[np.float64] | None,
     ]: ...
     def set_num_threads(self, num_threads: int) -> None: ...
+    def start_recording(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        heavy_envs: list[int] = ...,
+        policy: str = ...,
+        compression: str = ...,
+        shard: bool = ...,
+        shard_max_mb: int | None = ...,
+        shard_max_episodes: int | None = ...,
+        metadata: dict[str, str] | None = ...,
+    ) -> None: ...
+    @property
+    def recording(self) -> bool: ...
+    def recording_stats(self) -> tuple[int, int, int, int, float] | None: ...
+    def stop_recording(self) -> tuple[list[str], int, int, int, float]: ...
+
+def replay_episode(
+    path: str | os.PathLike[str], episode_id: int, out: str | os.PathLike[str] | None = None
+) -> dict[str, Any]: ...
+def recover(input: str | os.PathLike[str], output: str | os.PathLike[str]) -> dict[str, Any]: ...
+def read_episodes_native(path: str | os.PathLike[str]) -> list[dict[str, Any]]: ...

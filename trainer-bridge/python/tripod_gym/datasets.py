@@ -325,7 +325,8 @@ def to_minari(episodes: Iterable[Episode] | str | Path, dataset_id: str, *,
               author: str | None = None, description: str | None = None,
               data_path: str | Path | None = None) -> Any:
     """Writes `episodes` (or the recording at a path) as the Minari dataset `dataset_id`
-    (``namespace/name-v0``) and returns it. Needs the ``minari`` extra (with h5py).
+    (``namespace/name-v0``) and returns it; Minari's episode ``k`` is the ``k``-th episode
+    given (for a path: in the order they ended). Needs the ``minari`` extra (with h5py).
     `data_path`: Minari's root folder (default: ``$MINARI_DATASETS_PATH`` or
     ``~/.minari/datasets``)."""
     import os
@@ -343,8 +344,9 @@ def to_minari(episodes: Iterable[Episode] | str | Path, dataset_id: str, *,
     obs_dim = None
     for ep in source:
         obs_dim = ep.observations.shape[1]
+        # Minari numbers episodes 0, 1, ... in the order given (the order they ended here).
         buffers.append(EpisodeBuffer(
-            id=ep.episode_id, seed=ep.seed, observations=ep.observations,
+            id=len(buffers), seed=ep.seed, observations=ep.observations,
             actions=ep.actions, rewards=ep.rewards, terminations=ep.terminations,
             truncations=ep.truncations, infos=dict(ep.infos)))
     if not buffers or obs_dim is None:
