@@ -127,22 +127,24 @@ impl Recorder {
         let start_channel =
             writer.add_channel(schema::TOPIC_EPISODE_START, ours("EpisodeStart"))?;
         let end_channel = writer.add_channel(schema::TOPIC_EPISODE_END, ours("EpisodeEnd"))?;
-        let log_channel = writer.add_channel(schema::TOPIC_LOG, SchemaDef::foxglove::<Log>())?;
+        let log_channel =
+            writer.add_side_channel(schema::TOPIC_LOG, SchemaDef::foxglove::<Log>())?;
         let mut heavy = Vec::new();
         for &env in &options.heavy_envs {
             heavy.push(Heavy {
                 env,
-                transforms: writer.add_channel(
+                transforms: writer.add_side_channel(
                     &schema::topic_transforms(env),
                     SchemaDef::foxglove::<FrameTransforms>(),
                 )?,
-                scene: writer.add_channel(
+                scene: writer.add_side_channel(
                     &schema::topic_scene(env),
                     SchemaDef::foxglove::<SceneUpdate>(),
                 )?,
                 joints: writer
-                    .add_channel(&schema::topic_joint_states(env), ours("JointStates"))?,
-                feet: writer.add_channel(&schema::topic_foot_forces(env), ours("FootForces"))?,
+                    .add_side_channel(&schema::topic_joint_states(env), ours("JointStates"))?,
+                feet: writer
+                    .add_side_channel(&schema::topic_foot_forces(env), ours("FootForces"))?,
             });
         }
         let env0 = vec.env(0);

@@ -195,6 +195,7 @@ enum Command {
     Channel {
         topic: String,
         schema: SchemaDef,
+        side: bool,
     },
     Message {
         channel: ChannelId,
@@ -238,7 +239,10 @@ impl RolloutWriter {
             files: Vec::new(),
             current: None,
             channels: Vec::new(),
+            side: Vec::new(),
             sequences: Vec::new(),
+            pending: Vec::new(),
+            pending_bytes: 0,
             metadata: Vec::new(),
             attachments: Vec::new(),
             bytes_in_file: 0,
@@ -310,9 +314,22 @@ impl RolloutWriter {
 
     /// Registers a channel; it appears in every shard.
     pub fn add_channel(&mut self, topic: &str, schema: SchemaDef) -> Result<ChannelId> {
+        self.register(topic, schema, false)
+    }
+
+    /// Registers a side channel: its messages are gathered into chunks of their own, apart
+    /// from the other channels', so a reader of the other channels never decompresses or
+    /// parses them (MCAP readers skip chunks whose index lists none of the topics asked
+    /// for). For bulky visualisation data next to compact RL data.
+    pub fn add_side_channel(&mut self, topic: &str, schema: SchemaDef) -> Result<ChannelId> {
+        self.register(topic, schema, true)
+    }
+
+    fn register(&mut self, topic: &str, schema: SchemaDef, side: bool) -> Result<ChannelId> {
         self.send(Command::Channel {
             topic: topic.to_string(),
             schema,
+            side,
         })?;
         self.num_channels += 1;
         Ok(ChannelId(self.num_channels - 1))
@@ -393,7 +410,11 @@ struct WriterThread {
     files: Vec<PathBuf>,
     current: Option<(McapWriter, Vec<u16>)>,
     channels: Vec<(String, SchemaDef)>,
+    side: Vec<bool>,
     sequences: Vec<u32>,
+    /// Side-channel messages waiting for a chunk of their own.
+    pending: Vec<(usize, u64, u32, Vec<u8>)>,
+    pending_bytes: u64,
     metadata: Vec<(String, BTreeMap<String, String>)>,
     attachments: Vec<(String, String, Vec<u8>)>,
     bytes_in_file: u64,
@@ -462,7 +483,40 @@ impl WriterThread {
         Ok(())
     }
 
+    /// Writes the waiting side-channel messages as chunks of their own.
+    fn write_pending(&mut self) -> Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let path = self.path().to_path_buf();
+        let mcap_err = |e: mcap::McapError| match e {
+            mcap::McapError::Io(io) => Error::io(&path, "writing", io),
+            e => Error::mcap(&path, e),
+        };
+        let (w, ids) = self.current.as_mut().expect("a file is open while running");
+        // Close the chunk of main-channel messages, write the side ones, close theirs.
+        w.flush().map_err(mcap_err)?;
+        for (channel, log_time, sequence, data) in self.pending.drain(..) {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ids[channel],
+                    sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
+                &data,
+            )
+            .map_err(mcap_err)?;
+        }
+        w.flush().map_err(mcap_err)?;
+        self.pending_bytes = 0;
+        Ok(())
+    }
+
     fn close_current(&mut self) -> Result<()> {
+        if self.current.is_some() {
+            self.write_pending()?;
+        }
         if let Some((mut w, _)) = self.current.take() {
             let path = self.path().to_path_buf();
             w.finish().map_err(|e| match e {
@@ -507,9 +561,14 @@ impl WriterThread {
             };
             let (w, ids) = self.current.as_mut().expect("a file is open while running");
             match command {
-                Command::Channel { topic, schema } => {
+                Command::Channel {
+                    topic,
+                    schema,
+                    side,
+                } => {
                     ids.push(add_channel(w, &topic, &schema).map_err(mcap_err)?);
                     self.channels.push((topic, schema));
+                    self.side.push(side);
                     self.sequences.push(0);
                 }
                 Command::Message {
@@ -518,6 +577,20 @@ impl WriterThread {
                     data,
                 } => {
                     let seq = &mut self.sequences[channel.0];
+                    if self.side[channel.0] {
+                        self.pending_bytes += data.len() as u64;
+                        self.bytes_in_file += data.len() as u64;
+                        self.shared.messages.fetch_add(1, Ordering::Relaxed);
+                        self.shared
+                            .message_bytes
+                            .fetch_add(data.len() as u64, Ordering::Relaxed);
+                        self.pending.push((channel.0, log_time_ns, *seq, data));
+                        *seq = seq.wrapping_add(1);
+                        if self.pending_bytes >= self.options.chunk_size_bytes {
+                            self.write_pending()?;
+                        }
+                        continue;
+                    }
                     w.write_to_known_channel(
                         &mcap::records::MessageHeader {
                             channel_id: ids[channel.0],

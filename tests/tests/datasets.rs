@@ -30,10 +30,17 @@ fn config(task: TaskKind, backend: Backend) -> EnvConfig {
 type Truth = Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>;
 
 /// Records `steps` random-action steps and returns the truth seen through the buffers.
-fn record(path: &Path, cfg: EnvConfig, mode: AutoresetMode, steps: usize, opts: WriterOptions) -> Truth {
+fn record(
+    path: &Path,
+    cfg: EnvConfig,
+    mode: AutoresetMode,
+    steps: usize,
+    opts: WriterOptions,
+) -> Truth {
     let mut vec = VecEnv::new(cfg, NUM_ENVS, Some(2), mode).unwrap();
     let writer = opts.create(path).unwrap();
-    let mut rec = Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
+    let mut rec =
+        Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
     vec.reset(Seeds::Base(11)).unwrap();
     rec.record_reset(&vec, None, Seeds::Base(11)).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -41,7 +48,9 @@ fn record(path: &Path, cfg: EnvConfig, mode: AutoresetMode, steps: usize, opts: 
     let mut truth: Truth = vec![Default::default(); NUM_ENVS];
     let d = vec.observation_dim();
     for _ in 0..steps {
-        actions.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
+        actions
+            .iter_mut()
+            .for_each(|a| *a = rng.random_range(-1.0..=1.0));
         vec.step(&actions).unwrap();
         rec.record_step(&vec, &actions).unwrap();
         let b = vec.buffers();
@@ -49,9 +58,15 @@ fn record(path: &Path, cfg: EnvConfig, mode: AutoresetMode, steps: usize, opts: 
             if b.reset_in_step[i] && !b.has_final[i] {
                 continue; // next-step reset row: not a transition
             }
-            let obs = if b.has_final[i] { &b.final_observations } else { &b.observations };
+            let obs = if b.has_final[i] {
+                &b.final_observations
+            } else {
+                &b.observations
+            };
             truth[i].0.extend_from_slice(&obs[i * d..(i + 1) * d]);
-            truth[i].1.extend_from_slice(&actions[i * NUM_JOINTS..(i + 1) * NUM_JOINTS]);
+            truth[i]
+                .1
+                .extend_from_slice(&actions[i * NUM_JOINTS..(i + 1) * NUM_JOINTS]);
             truth[i].2.push(b.rewards[i]);
         }
     }
@@ -64,10 +79,19 @@ fn recorded_arrays_are_what_the_env_produced() {
     let dir = tempfile::tempdir().unwrap();
     for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
         let path = dir.path().join(format!("{mode:?}.mcap"));
-        let truth = record(&path, config(TaskKind::Walk, Backend::Reduced), mode, 130, WriterOptions::new());
+        let truth = record(
+            &path,
+            config(TaskKind::Walk, Backend::Reduced),
+            mode,
+            130,
+            WriterOptions::new(),
+        );
         let rec = read_recording(&path).unwrap();
         assert_eq!(rec.message_counts["/rl/step"], 130);
-        assert_eq!(rec.message_counts["/env3/transforms"], rec.message_counts["/env0/transforms"]);
+        assert_eq!(
+            rec.message_counts["/env3/transforms"],
+            rec.message_counts["/env0/transforms"]
+        );
         // Three 40-step episodes per env end within 130 steps; the fourth is incomplete.
         assert_eq!(rec.episodes.len(), 3 * NUM_ENVS, "{mode:?}");
         assert_eq!(rec.incomplete_episodes, NUM_ENVS);
@@ -75,12 +99,19 @@ fn recorded_arrays_are_what_the_env_produced() {
         for i in 0..NUM_ENVS {
             let mut eps: Vec<_> = rec.episodes.iter().filter(|e| e.env_index == i).collect();
             eps.sort_by_key(|e| e.episode_id);
-            let obs: Vec<f32> = eps.iter().flat_map(|e| e.observations[d..].to_vec()).collect();
+            let obs: Vec<f32> = eps
+                .iter()
+                .flat_map(|e| e.observations[d..].to_vec())
+                .collect();
             let act: Vec<f32> = eps.iter().flat_map(|e| e.actions.clone()).collect();
             let rew: Vec<f32> = eps.iter().flat_map(|e| e.rewards.clone()).collect();
             let n = rew.len();
             assert_eq!(n, 120);
-            assert_eq!(obs, truth[i].0[..n * d], "observations of env {i} ({mode:?})");
+            assert_eq!(
+                obs,
+                truth[i].0[..n * d],
+                "observations of env {i} ({mode:?})"
+            );
             assert_eq!(act, truth[i].1[..n * NUM_JOINTS]);
             assert_eq!(rew, truth[i].2[..n]);
             // The first episode was seeded, the later ones continued the generator.
@@ -107,7 +138,12 @@ fn every_episode_replays_bit_for_bit_for_all_tasks_and_both_backends() {
         for ep in &rec.episodes {
             let out = dir.path().join("replay.mcap");
             let r = replay_episode(&rec, ep.episode_id, Some(&out)).unwrap();
-            assert!(r.matches(), "{task:?} {backend:?} episode {}: {:?}", ep.episode_id, r.first_mismatch);
+            assert!(
+                r.matches(),
+                "{task:?} {backend:?} episode {}: {:?}",
+                ep.episode_id,
+                r.first_mismatch
+            );
             assert_eq!(r.steps, ep.len());
             // The replay's own recording holds the same episode.
             let again = read_recording(&out).unwrap();
@@ -120,32 +156,61 @@ fn every_episode_replays_bit_for_bit_for_all_tasks_and_both_backends() {
 fn a_replay_of_altered_actions_reports_where_it_diverges() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("r.mcap");
-    record(&path, config(TaskKind::Walk, Backend::Reduced), AutoresetMode::NextStep, 45, WriterOptions::new());
+    record(
+        &path,
+        config(TaskKind::Walk, Backend::Reduced),
+        AutoresetMode::NextStep,
+        45,
+        WriterOptions::new(),
+    );
     let mut rec = read_recording(&path).unwrap();
     let id = rec.episodes[0].episode_id;
     rec.episodes[0].actions[5 * NUM_JOINTS] = -rec.episodes[0].actions[5 * NUM_JOINTS];
     let r = replay_episode(&rec, id, None).unwrap();
-    let m = r.first_mismatch.expect("a flipped action must change the trajectory");
+    let m = r
+        .first_mismatch
+        .expect("a flipped action must change the trajectory");
     assert_eq!(m.step, 6, "the 6th transition used the altered action");
-    assert!(matches!(replay_episode(&rec, 9999, None), Err(Error::NoSuchEpisode { .. })));
+    assert!(matches!(
+        replay_episode(&rec, 9999, None),
+        Err(Error::NoSuchEpisode { .. })
+    ));
 }
 
 #[test]
 fn shards_split_by_size_keep_every_episode() {
     let dir = tempfile::tempdir().unwrap();
     let one = dir.path().join("one.mcap");
-    let truth_one = record(&one, config(TaskKind::Walk, Backend::Reduced), AutoresetMode::NextStep, 130, WriterOptions::new());
+    let truth_one = record(
+        &one,
+        config(TaskKind::Walk, Backend::Reduced),
+        AutoresetMode::NextStep,
+        130,
+        WriterOptions::new(),
+    );
     let shards = dir.path().join("shards");
-    let mut vec = VecEnv::new(config(TaskKind::Walk, Backend::Reduced), NUM_ENVS, Some(2), AutoresetMode::NextStep).unwrap();
+    let mut vec = VecEnv::new(
+        config(TaskKind::Walk, Backend::Reduced),
+        NUM_ENVS,
+        Some(2),
+        AutoresetMode::NextStep,
+    )
+    .unwrap();
     // ~40 kB per shard: episodes of 40 steps span several shards.
-    let writer = WriterOptions::new().shard_max_bytes(Some(40_000)).create_shards(&shards, "rollout").unwrap();
-    let mut rec = Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
+    let writer = WriterOptions::new()
+        .shard_max_bytes(Some(40_000))
+        .create_shards(&shards, "rollout")
+        .unwrap();
+    let mut rec =
+        Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
     vec.reset(Seeds::Base(11)).unwrap();
     rec.record_reset(&vec, None, Seeds::Base(11)).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut actions = vec![0.0f32; NUM_ENVS * NUM_JOINTS];
     for _ in 0..130 {
-        actions.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
+        actions
+            .iter_mut()
+            .for_each(|a| *a = rng.random_range(-1.0..=1.0));
         vec.step(&actions).unwrap();
         rec.record_step(&vec, &actions).unwrap();
     }
@@ -172,12 +237,20 @@ fn corrupt_copy(src: &Path, dst: &Path, f: impl FnOnce(&mut Vec<u8>)) {
 fn bad_files_give_errors_that_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("good.mcap");
-    record(&good, config(TaskKind::Walk, Backend::Reduced), AutoresetMode::NextStep, 50, WriterOptions::new().chunk_size_bytes(64 << 10));
+    record(
+        &good,
+        config(TaskKind::Walk, Backend::Reduced),
+        AutoresetMode::NextStep,
+        50,
+        WriterOptions::new().chunk_size_bytes(64 << 10),
+    );
     let len = std::fs::metadata(&good).unwrap().len() as usize;
 
     let truncated = dir.path().join("truncated.mcap");
     corrupt_copy(&good, &truncated, |b| b.truncate(len / 2));
-    let e = read_recording(&truncated).err().expect("a truncated file must not read");
+    let e = read_recording(&truncated)
+        .err()
+        .expect("a truncated file must not read");
     assert!(e.to_string().contains("truncated.mcap"), "{e}");
 
     // A flipped byte in the middle of a chunk's compressed data: the chunk CRC (or the
@@ -187,15 +260,26 @@ fn bad_files_give_errors_that_name_the_file() {
     let at = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
     let flipped = dir.path().join("flipped.mcap");
     corrupt_copy(&good, &flipped, |b| b[at] ^= 0x5a);
-    let e = read_recording(&flipped).err().expect("a corrupt chunk must not read");
-    assert!(matches!(e, Error::Mcap { .. } | Error::Decode { .. }), "{e}");
+    let e = read_recording(&flipped)
+        .err()
+        .expect("a corrupt chunk must not read");
+    assert!(
+        matches!(e, Error::Mcap { .. } | Error::Decode { .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("flipped.mcap"), "{e}");
 
     let garbage = dir.path().join("garbage.mcap");
     std::fs::write(&garbage, b"definitely not an mcap file").unwrap();
-    assert!(matches!(read_recording(&garbage).err(), Some(Error::Mcap { .. })));
+    assert!(matches!(
+        read_recording(&garbage).err(),
+        Some(Error::Mcap { .. })
+    ));
 
-    assert!(matches!(read_recording(dir.path().join("missing.mcap")).err(), Some(Error::Io { .. })));
+    assert!(matches!(
+        read_recording(dir.path().join("missing.mcap")).err(),
+        Some(Error::Io { .. })
+    ));
 }
 
 #[test]
@@ -203,10 +287,19 @@ fn other_versions_and_unknown_schemas_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let write = |name: &str, version: &str, schema: &str| {
         let path = dir.path().join(name);
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
         let good = dir.path().join("template.mcap");
         if !good.exists() {
-            record(&good, config(TaskKind::Stand, Backend::Reduced), AutoresetMode::NextStep, 3, WriterOptions::new());
+            record(
+                &good,
+                config(TaskKind::Stand, Backend::Reduced),
+                AutoresetMode::NextStep,
+                3,
+                WriterOptions::new(),
+            );
         }
         let bytes = std::fs::read(&good).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
@@ -217,25 +310,51 @@ fn other_versions_and_unknown_schemas_are_refused() {
             }
             w.write_metadata(&m).unwrap();
         }
-        let sid = w.add_schema(schema, "protobuf", tripod_datasets::schema::file_descriptor_set()).unwrap();
-        let cid = w.add_channel(sid, "/rl/step", "protobuf", &Default::default()).unwrap();
+        let sid = w
+            .add_schema(
+                schema,
+                "protobuf",
+                tripod_datasets::schema::file_descriptor_set(),
+            )
+            .unwrap();
+        let cid = w
+            .add_channel(sid, "/rl/step", "protobuf", &Default::default())
+            .unwrap();
         w.write_to_known_channel(
-            &mcap::records::MessageHeader { channel_id: cid, sequence: 0, log_time: 0, publish_time: 0 },
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+            },
             &[],
         )
         .unwrap();
         w.finish().unwrap();
         path
     };
-    let e = read_recording(write("v99.mcap", "99", "tripod_gym.VecStep")).err().unwrap();
-    assert!(matches!(&e, Error::Version { found, supported: 1, .. } if found == "99"), "{e}");
-    let e = read_recording(write("schema.mcap", "1", "other.Thing")).err().unwrap();
-    assert!(matches!(&e, Error::UnknownSchema { schema, .. } if schema == "other.Thing"), "{e}");
+    let e = read_recording(write("v99.mcap", "99", "tripod_gym.VecStep"))
+        .err()
+        .unwrap();
+    assert!(
+        matches!(&e, Error::Version { found, supported: 1, .. } if found == "99"),
+        "{e}"
+    );
+    let e = read_recording(write("schema.mcap", "1", "other.Thing"))
+        .err()
+        .unwrap();
+    assert!(
+        matches!(&e, Error::UnknownSchema { schema, .. } if schema == "other.Thing"),
+        "{e}"
+    );
 }
 
 #[test]
 fn unwritable_paths_and_full_disks_fail_before_any_simulation() {
-    let e = WriterOptions::new().create("/nonexistent-dir/x.mcap").err().unwrap();
+    let e = WriterOptions::new()
+        .create("/nonexistent-dir/x.mcap")
+        .err()
+        .unwrap();
     assert!(matches!(e, Error::Io { .. }), "{e}");
     assert!(e.to_string().contains("/nonexistent-dir/x.mcap"));
     // /dev/full accepts the open and fails every write with ENOSPC: the header flush catches it.
@@ -250,7 +369,13 @@ fn a_killed_writers_file_is_recovered_losing_at_most_the_last_chunk() {
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("good.mcap");
     // Small chunks so the file has many.
-    record(&good, config(TaskKind::Walk, Backend::Reduced), AutoresetMode::NextStep, 130, WriterOptions::new().chunk_size_bytes(32 << 10));
+    record(
+        &good,
+        config(TaskKind::Walk, Backend::Reduced),
+        AutoresetMode::NextStep,
+        130,
+        WriterOptions::new().chunk_size_bytes(32 << 10),
+    );
     let full = read_recording(&good).unwrap();
     let bytes = std::fs::read(&good).unwrap();
     // A kill leaves the data section without summary, index or footer, and a chunk cut short:
@@ -266,11 +391,18 @@ fn a_killed_writers_file_is_recovered_losing_at_most_the_last_chunk() {
     // Every recovered episode is one of the originals, whole.
     assert!(!rec.episodes.is_empty());
     for e in &rec.episodes {
-        assert!(full.episodes.contains(e), "episode {} differs after recovery", e.episode_id);
+        assert!(
+            full.episodes.contains(e),
+            "episode {} differs after recovery",
+            e.episode_id
+        );
     }
     // At most the last chunk is lost: the recovered steps reach within one chunk of the cut.
     let steps_kept = rec.message_counts["/rl/step"];
-    assert!(steps_kept >= 130 * 6 / 10 - 130 * 3 / 10, "{steps_kept} of 130 steps kept");
+    assert!(
+        steps_kept >= 130 * 6 / 10 - 130 * 3 / 10,
+        "{steps_kept} of 130 steps kept"
+    );
     // A complete file recovers to the same content.
     let same = dir.path().join("same.mcap");
     assert!(recover(&good, &same).unwrap().input_was_complete);

@@ -35,11 +35,16 @@ fn fresh(path: &Path) {
 
 /// topic -> (schema name, schema encoding, schema data, message encoding), and metadata
 /// record name -> keys.
-type Layout = (BTreeMap<String, (String, String, Vec<u8>, String)>, BTreeMap<String, Vec<String>>);
+type Layout = (
+    BTreeMap<String, (String, String, Vec<u8>, String)>,
+    BTreeMap<String, Vec<String>>,
+);
 
 fn layout(path: &Path) -> Layout {
     let bytes = std::fs::read(path).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a finished file has a summary");
     let channels = summary
         .channels
         .values()
@@ -47,7 +52,12 @@ fn layout(path: &Path) -> Layout {
             let s = c.schema.as_ref().expect("every channel has a schema");
             (
                 c.topic.clone(),
-                (s.name.clone(), s.encoding.clone(), s.data.to_vec(), c.message_encoding.clone()),
+                (
+                    s.name.clone(),
+                    s.encoding.clone(),
+                    s.data.to_vec(),
+                    c.message_encoding.clone(),
+                ),
             )
         })
         .collect();
@@ -67,7 +77,10 @@ fn the_golden_file_reads_with_todays_reader() {
     let rec = read_recording(golden()).unwrap();
     assert_eq!(rec.info.format_version, FORMAT_VERSION);
     assert_eq!(rec.episodes.len(), 2);
-    assert!(rec.episodes.iter().all(|e| e.len() == 10 && e.end.truncated));
+    assert!(rec
+        .episodes
+        .iter()
+        .all(|e| e.len() == 10 && e.end.truncated));
     assert_eq!(rec.message_counts["/rl/step"], 10);
     assert_eq!(rec.message_counts["/env0/transforms"], 11);
     EnvConfig::from_toml_str(&rec.config_toml).expect("the golden config parses");
@@ -92,6 +105,9 @@ fn todays_writer_writes_the_golden_format() {
         );
     }
     assert_eq!(meta, golden_meta, "metadata keys changed");
-    let (a, b) = (read_recording(&path).unwrap(), read_recording(golden()).unwrap());
+    let (a, b) = (
+        read_recording(&path).unwrap(),
+        read_recording(golden()).unwrap(),
+    );
     assert_eq!(a.message_counts, b.message_counts);
 }

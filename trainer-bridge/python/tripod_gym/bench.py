@@ -73,6 +73,39 @@ def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
     return rows
 
 
+def bench_datasets(envs: int = 64, steps: int = 4000, repeats: int = 5,
+                   threads: int | None = None) -> dict[str, float]:
+    """Records `steps` vector steps of `envs` envs (walk, episodes of up to 500 steps, small
+    random actions) and times :func:`tripod_gym.datasets.load_episodes` over the file: median
+    transitions per second into numpy, and the recording's own env steps/s."""
+    import tempfile
+    from pathlib import Path
+
+    from .datasets import load_episodes
+    from .vector import TripodVectorEnv
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+        venv = TripodVectorEnv(envs, task="walk", num_threads=threads, task_max_episode_steps=500)
+        rng = np.random.default_rng(0)
+        venv.start_recording(path)
+        venv.reset(seed=0)
+        t = time.perf_counter()
+        for _ in range(steps):
+            venv.step((0.3 * rng.uniform(-1, 1, (envs, 9))).astype(np.float32))
+        record_rate = steps * envs / (time.perf_counter() - t)
+        venv.stop_recording()
+        rates = []
+        count = 0
+        for _ in range(repeats):
+            t = time.perf_counter()
+            count = sum(len(ep) for ep in load_episodes(path))
+            rates.append(count / (time.perf_counter() - t))
+        return {"transitions": count, "file_mb": path.stat().st_size / 1e6,
+                "load_transitions_per_sec": statistics.median(rates),
+                "recorded_env_steps_per_sec": record_rate}
+
+
 def _format_row(r: dict[str, Any]) -> str:
     def ratio(k: str) -> str:
         v = r[k]
@@ -90,7 +123,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="simulation threads (default: all)")
     p.add_argument("--no-sync", action="store_true", help="skip the SyncVectorEnv reference")
+    p.add_argument("--datasets", action="store_true",
+                   help="instead: recording speed and load_episodes transitions/s")
     a = p.parse_args(argv)
+    if a.datasets:
+        r = bench_datasets(repeats=a.repeats, threads=a.threads)
+        print(f"recorded {r['transitions']:,} transitions ({r['file_mb']:.1f} MB) at "
+              f"{r['recorded_env_steps_per_sec']:,.0f} env steps/s; load_episodes: "
+              f"{r['load_transitions_per_sec']:,.0f} transitions/s (median of {a.repeats})")
+        return
     counts = [int(x) for x in a.envs.split(",")]
     import os
 

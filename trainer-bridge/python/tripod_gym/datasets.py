@@ -233,8 +233,14 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
     terms, fields = info["reward_terms"], info["info_fields"]
     k, ni = len(terms), len(fields)
     ends: list[Any] = []
-    cols: dict[str, list[np.ndarray]] = {c: [] for c in
-                                         ("ids", "obs", "act", "rew", "terms", "term", "trunc", "fault", "infos")}
+    # Raw bytes of every /rl/step field, joined and decoded once per file: per-message numpy
+    # calls would cost more than the data.
+    names = ("episode_ids", "transition", "observations", "actions", "rewards", "reward_terms",
+             "terminated", "truncated", "physics_fault", "infos")
+    raw: dict[str, list[bytes]] = {k: [] for k in names}
+    sizes = {"episode_ids": 8 * n, "transition": n, "observations": 4 * n * d,
+             "actions": 4 * n * a, "rewards": 4 * n, "reward_terms": 4 * n * k,
+             "terminated": n, "truncated": n, "physics_fault": n, "infos": 8 * n * ni}
 
     def messages() -> Iterator[Any]:
         for schema, channel, message, decoded in reader.iter_decoded_messages(
@@ -242,6 +248,8 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
             yield channel.topic, schema.name, decoded
 
     it = messages()
+    want = {_STEP: "tripod_gym.VecStep", _START: "tripod_gym.EpisodeStart",
+            _END: "tripod_gym.EpisodeEnd"}
     while True:
         try:
             item = next(it)
@@ -252,24 +260,17 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         except Exception as e:
             raise CorruptRecordingError(f"{p}: corrupt or truncated MCAP file: {e}", path=str(p)) from e
         topic, schema, m = item
-        want = {_STEP: "tripod_gym.VecStep", _START: "tripod_gym.EpisodeStart",
-                _END: "tripod_gym.EpisodeEnd"}[topic]
-        if schema != want:
-            raise CorruptRecordingError(f"{p}: channel {topic} has schema {schema!r}, expected {want!r}",
-                                        path=str(p), schema=schema)
+        if schema != want[topic]:
+            raise CorruptRecordingError(f"{p}: channel {topic} has schema {schema!r}, expected "
+                                        f"{want[topic]!r}", path=str(p), schema=schema)
         if topic == _STEP:
-            mask = _frombuffer(p, m.transition, "u1", (n,), "transition").astype(bool)
-            if not mask.any():
-                continue
-            cols["ids"].append(_frombuffer(p, m.episode_ids, "<u8", (n,), "episode_ids")[mask])
-            cols["obs"].append(_frombuffer(p, m.observations, "<f4", (n, d), "observations")[mask])
-            cols["act"].append(_frombuffer(p, m.actions, "<f4", (n, a), "actions")[mask])
-            cols["rew"].append(_frombuffer(p, m.rewards, "<f4", (n,), "rewards")[mask])
-            cols["terms"].append(_frombuffer(p, m.reward_terms, "<f4", (n, k), "reward_terms")[mask])
-            cols["term"].append(_frombuffer(p, m.terminated, "u1", (n,), "terminated")[mask])
-            cols["trunc"].append(_frombuffer(p, m.truncated, "u1", (n,), "truncated")[mask])
-            cols["fault"].append(_frombuffer(p, m.physics_fault, "u1", (n,), "physics_fault")[mask])
-            cols["infos"].append(_frombuffer(p, m.infos, "<f8", (n, ni), "infos")[mask])
+            for name in names:
+                b = getattr(m, name)
+                if len(b) != sizes[name]:
+                    raise CorruptRecordingError(
+                        f"{p}: /rl/step {m.step}: {name} holds {len(b)} bytes, expected "
+                        f"{sizes[name]}", path=str(p))
+                raw[name].append(b)
         elif topic == _START:
             partial[m.episode_id] = _Partial(
                 m, _frombuffer(p, m.observation, "<f4", (d,), "observation"),
@@ -277,23 +278,43 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         else:
             ends.append(m)
 
-    # Group this file's rows by episode (stable: rows keep their time order).
-    if cols["ids"]:
-        cat = {c: np.concatenate(v) for c, v in cols.items()}
-        order = np.argsort(cat["ids"], kind="stable")
-        ids_sorted = cat["ids"][order]
-        uniq, first_idx, counts = np.unique(ids_sorted, return_index=True, return_counts=True)
-        for eid, i0, cnt in zip(uniq.tolist(), first_idx.tolist(), counts.tolist()):
-            part = partial.get(eid)
-            if part is None:
-                continue  # began before the files read
-            sel = order[i0:i0 + cnt]
-            part.rows.append({c: cat[c][sel] for c in cat if c != "ids"})
+    # Group this file's rows by episode: each episode is a run of consecutive steps in its
+    # env's column of the (steps, n, ...) arrays, so it is one strided slice (copied once,
+    # when the episode's arrays are assembled), no sort and no gather.
+    if raw["transition"]:
+        def arr(name: str, dtype: str, *shape: int) -> np.ndarray:
+            a_ = np.frombuffer(b"".join(raw[name]), dtype).reshape(-1, n, *shape)
+            raw[name] = []
+            return a_
+
+        mask = arr("transition", "u1").astype(bool)
+        ids = arr("episode_ids", "<u8")
+        cat = {"obs": arr("observations", "<f4", d), "act": arr("actions", "<f4", a),
+               "rew": arr("rewards", "<f4"), "terms": arr("reward_terms", "<f4", k),
+               "term": arr("terminated", "u1"), "trunc": arr("truncated", "u1"),
+               "fault": arr("physics_fault", "u1"), "infos": arr("infos", "<f8", ni)}
+        for i in range(n):
+            rows = np.flatnonzero(mask[:, i])
+            if rows.size == 0:
+                continue
+            eids = ids[rows, i]
+            cuts = np.flatnonzero(np.diff(eids)) + 1
+            for r0, r1 in zip(np.concatenate([[0], cuts]).tolist(),
+                              np.concatenate([cuts, [rows.size]]).tolist()):
+                part = partial.get(int(eids[r0]))
+                if part is None:
+                    continue  # began before the files read
+                s0, s1 = int(rows[r0]), int(rows[r1 - 1]) + 1
+                if s1 - s0 != r1 - r0:
+                    raise CorruptRecordingError(
+                        f"{p}: episode {int(eids[r0])} has gaps in its steps", path=str(p))
+                part.rows.append({c: v[s0:s1, i] for c, v in cat.items()})
 
     for e in ends:
         part = partial.pop(e.episode_id, None)
         if part is None:
             continue
+        # np.concatenate copies: the episode owns contiguous arrays, not views of the file's.
         rows = {c: np.concatenate([r[c] for r in part.rows]) if part.rows else None
                 for c in ("obs", "act", "rew", "terms", "term", "trunc", "fault", "infos")}
         t = 0 if rows["rew"] is None else int(rows["rew"].shape[0])
