@@ -57,6 +57,7 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "walk", "--algo", "ppo",
            "--timesteps", "4096", "--n-envs", "4", "--run-dir", str(run), "--eval-every", "2048",
            "--eval-episodes", "2", "--no-progress", "--set", "task_max_episode_steps=40",
+           "--record-episodes", "2",
            "--set", "sim_physics_dt_secs=2e-3"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -65,17 +66,34 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
         assert (run / name).exists(), name
     assert any((run / "tensorboard").iterdir())
     assert "evaluate" in out.stdout
+    assert (run / "rollouts.mcap").exists() and "rollouts.mcap" in out.stdout
     summary = json.loads((run / "summary.json").read_text())
     assert summary["timesteps"] == 4096 and len(summary["eval_mean_return"]) >= 1
     ev = subprocess.run([sys.executable, "-m", "tripod_gym", "evaluate", str(run),
-                         "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.npz")],
+                         "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.mcap")],
                         capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-3000:]
     assert "falls per episode" in ev.stdout and "forward velocity" in ev.stdout
     stats = json.loads((run / "evaluation.json").read_text())
     assert stats["episodes"] == 3 and stats["mean_length"] <= 40
-    rec = np.load(tmp_path / "r.npz")
-    assert rec["actions"].shape[1:] == (3, 9)
+    # The recorded evaluation episodes: the exported policy, fed the recorded (raw)
+    # observations, gives the recorded actions, and each episode replays bit for bit.
+    from tripod_gym.datasets import load_episodes, read_info, replay
+    from tripod_gym.sim2sim import npz_policy
+
+    eps = list(load_episodes(tmp_path / "r.mcap"))
+    assert len(eps) >= 3
+    assert str(run.resolve()) in read_info(tmp_path / "r.mcap")["policy"]
+    act = npz_policy(run / "policy.npz")
+    for ep in eps[:3]:
+        np.testing.assert_allclose(act(ep.observations[:-1]), ep.actions, atol=1e-5)
+        assert replay(tmp_path / "r.mcap", ep.episode_id)["matches"]
+    # The trained run as a batch-rollout policy.
+    ro = subprocess.run([sys.executable, "-m", "tripod_gym", "rollout", "--policy", str(run),
+                         "--envs", "2", "--episodes", "2", "--out", str(tmp_path / "ro"),
+                         "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert ro.returncode == 0, ro.stderr[-3000:]
+    assert len(list(load_episodes(tmp_path / "ro"))) >= 2
 
 
 def test_exported_policy_matches_torch(tmp_path) -> None:

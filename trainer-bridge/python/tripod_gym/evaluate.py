@@ -15,7 +15,9 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
              deterministic: bool = True, threads: int | None = None,
              record: Path | None = None) -> dict[str, Any]:
     """Runs `episodes` full episodes and returns the statistics (also written to
-    ``RUN/evaluation.json``). With `record`, the rollouts are saved there as ``.npz``."""
+    ``RUN/evaluation.json``). With `record`, every episode is recorded to that MCAP file
+    (RL data of all envs, env 0 in 3D; read it with :func:`tripod_gym.datasets.load_episodes`,
+    open it in Foxglove, replay it with ``python -m tripod_gym replay``)."""
     import yaml
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecNormalize
@@ -33,6 +35,9 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
         env = VecNormalize.load(str(run / "vecnormalize.pkl"), raw)
         env.training = False
         env.norm_reward = False
+    if record is not None:
+        raw.start_recording(record, policy=f"{run.resolve()} ({'deterministic' if deterministic else 'stochastic'})",
+                            metadata={"run": str(run.resolve()), "algo": str(hp["algo"])})
     env.seed(seed)
     obs = env.reset()
     returns: list[float] = []
@@ -45,16 +50,9 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
     ep_speed = np.zeros(n_envs)
     started = n_envs
     active = np.ones(n_envs, bool)
-    rec: dict[str, list[Any]] = {"obs": [], "actions": [], "rewards": [], "dones": []}
     while active.any():
         action, _ = model.predict(obs, deterministic=deterministic)
-        if record is not None:
-            rec["obs"].append(raw_obs(env, obs))
-            rec["actions"].append(action.astype(np.float32))
         obs, rewards, dones, infos = env.step(action)
-        if record is not None:
-            rec["rewards"].append(rewards)
-            rec["dones"].append(dones)
         for i in range(n_envs):
             if not active[i]:
                 continue
@@ -83,16 +81,10 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
         "physics_faults": faults,
         "deterministic": deterministic,
     }
-    (run / "evaluation.json").write_text(json.dumps(stats, indent=2))
     if record is not None:
-        np.savez_compressed(record, **{k: np.asarray(v) for k, v in rec.items()})
+        stats["recording"] = raw.stop_recording()["files"][0]
+    (run / "evaluation.json").write_text(json.dumps(stats, indent=2))
     return stats
-
-
-def raw_obs(env: Any, obs: np.ndarray) -> np.ndarray:
-    """The un-normalised observation (what the robot measured)."""
-    get = getattr(env, "get_original_obs", None)
-    return (get() if get is not None else obs).astype(np.float32)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -103,7 +95,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=123_456)
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--record", type=Path, default=None, help="save the rollouts to this .npz")
+    p.add_argument("--record", type=Path, default=None,
+                   help="record every episode to this MCAP file (e.g. RUN/rollouts.mcap)")
     a = p.parse_args(argv)
     s = evaluate(a.run, a.episodes, a.n_envs, a.seed, not a.stochastic, a.threads, a.record)
     print(f"{s['episodes']} episodes ({'deterministic' if s['deterministic'] else 'stochastic'})")
@@ -112,6 +105,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  forward velocity:  {s['mean_forward_velocity_m_per_s']:.3f} m/s")
     print(f"  falls per episode: {s['falls_per_episode']:.2f}")
     print(f"  physics faults:    {s['physics_faults']}")
+    if "recording" in s:
+        print(f"  recorded to:       {s['recording']}")
 
 
 if __name__ == "__main__":

@@ -44,13 +44,15 @@ def make_policy(policy: str, num_envs: int, seed: int) -> tuple[Callable[[np.nda
     raise SystemExit(f"--policy {policy!r}: a run folder, 'random' or 'zero'")
 
 
-def rollout(task: str, policy: str, envs: int, episodes: int, out: Path, *, seed: int = 0,
+def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, *, seed: int = 0,
             max_episode_steps: int | None = None, shard_episodes: int | None = None,
             shard_mb: int | None = None, heavy_envs: list[int] | None = None,
             threads: int | None = None, progress: bool = True,
             config: str | None = None) -> dict[str, Any]:
     """Records `episodes` complete episodes; returns the summary (also ``out/summary.json``)."""
     act, run_config = make_policy(policy, envs, seed)
+    if task is None and run_config is None and config is None:
+        task = "walk"
     kwargs: dict[str, Any] = {}
     if max_episode_steps is not None:
         kwargs["task_max_episode_steps"] = max_episode_steps
@@ -105,7 +107,8 @@ def rollout(task: str, policy: str, envs: int, episodes: int, out: Path, *, seed
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m tripod_gym rollout", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=["stand", "walk", "lift-leg"], default="walk")
+    p.add_argument("--task", choices=["stand", "walk", "lift-leg"], default=None,
+                   help="default: the run's task for a run folder, else walk")
     p.add_argument("--policy", default="random", help="a run folder, 'random' or 'zero'")
     p.add_argument("--envs", type=int, default=64)
     p.add_argument("--episodes", type=int, default=1000)

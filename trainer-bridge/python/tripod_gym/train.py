@@ -224,6 +224,15 @@ def train(args: argparse.Namespace) -> Path:
     print(f"  learning curve: {curve}")
     print(f"  tensorboard:   tensorboard --logdir {run / 'tensorboard'}")
     print(f"  evaluate:      python -m tripod_gym evaluate {run}")
+    if getattr(args, "record_episodes", 0) > 0:
+        from .evaluate import evaluate
+
+        stats = evaluate(run, episodes=args.record_episodes, threads=args.threads,
+                         record=run / "rollouts.mcap")
+        print(f"  evaluation:    {stats['episodes']} episodes, return {stats['mean_return']:.1f} "
+              f"+- {stats['std_return']:.1f}, {stats['mean_forward_velocity_m_per_s']:.3f} m/s, "
+              f"{stats['falls_per_episode']:.2f} falls/episode (evaluation.json)")
+        print(f"  rollouts:      {run / 'rollouts.mcap'} (Foxglove; tripod_gym.datasets.load_episodes)")
     return run
 
 
@@ -246,6 +255,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch threads (default 1: on few cores the simulation needs the rest)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--record-episodes", type=int, default=0,
+                   help="after training, evaluate this many episodes and record them to "
+                        "RUN/rollouts.mcap (default: 0, none)")
 
 
 def main(argv: list[str] | None = None) -> None:
