@@ -27,7 +27,9 @@
 //! Metadata `tripod_gym.recording` describes the recording ([`RecordingInfo`]);
 //! `tripod_gym.config` holds the full env config as TOML; attachment `robot.toml` the robot.
 //! Log times are simulated time since the recording started (vector step x control period),
-//! so files are reproducible.
+//! so files are reproducible. The `/log` and `/envN/*` channels are side channels
+//! ([`RolloutWriter::add_side_channel`]): chunks of their own, which readers of the RL data
+//! skip without decompressing.
 
 use std::collections::BTreeMap;
 use std::path::Path;

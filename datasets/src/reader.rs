@@ -21,21 +21,21 @@ pub struct Episode {
     pub seed: Option<u64>,
     /// The generator's state at the reset (replays the episode with the config and actions).
     pub rng_state: RngState,
-    /// f32 [T + 1, D]: the first observation, then one per step.
+    /// f32 `[T + 1, D]`: the first observation, then one per step.
     pub observations: Vec<f32>,
-    /// f32 [T, A].
+    /// f32 `[T, A]`.
     pub actions: Vec<f32>,
-    /// f32 [T].
+    /// f32 `[T]`.
     pub rewards: Vec<f32>,
-    /// f32 [T, K].
+    /// f32 `[T, K]`.
     pub reward_terms: Vec<f32>,
-    /// [T].
+    /// `[T]`.
     pub terminations: Vec<bool>,
-    /// [T].
+    /// `[T]`.
     pub truncations: Vec<bool>,
-    /// [T].
+    /// `[T]`.
     pub physics_faults: Vec<bool>,
-    /// f64 [T + 1, I]: diagnostics after the reset, then after each step.
+    /// f64 `[T + 1, I]`: diagnostics after the reset, then after each step.
     pub infos: Vec<f64>,
     /// The end record.
     pub end: EpisodeEnd,

@@ -312,7 +312,7 @@ impl Recorder {
         // Rows that are transitions: the env had a running episode and was not merely reset
         // (next-step autoreset) in this step.
         let transition: Vec<bool> = (0..n)
-            .map(|i| self.running[i] && !(b.reset_in_step[i] && !b.has_final[i]))
+            .map(|i| self.running[i] && (b.has_final[i] || !b.reset_in_step[i]))
             .collect();
         let observations = if same_step {
             let mut o = b.observations.clone();
@@ -354,8 +354,8 @@ impl Recorder {
         self.writer
             .write(self.step_channel, t, msg.encode_to_vec())?;
 
-        for i in 0..n {
-            if transition[i] {
+        for (i, &is_transition) in transition.iter().enumerate() {
+            if is_transition {
                 self.lengths[i] += 1;
                 self.returns[i] += b.rewards[i] as f64;
                 if b.terminated[i] || b.truncated[i] {

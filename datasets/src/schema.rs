@@ -74,36 +74,36 @@ pub struct VecStep {
     /// Number of info fields I.
     #[prost(uint32, tag = "6")]
     pub info_dim: u32,
-    /// u64 [N]: the episode each row belongs to.
+    /// u64 `[N]`: the episode each row belongs to.
     #[prost(bytes = "vec", tag = "7")]
     pub episode_ids: Vec<u8>,
-    /// u8 [N]: 1 where the row is a transition (0: the env was reset in this step and the row
+    /// u8 `[N]`: 1 where the row is a transition (0: the env was reset in this step and the row
     /// is not part of any transition; its start is in [`EpisodeStart`]).
     #[prost(bytes = "vec", tag = "8")]
     pub transition: Vec<u8>,
-    /// f32 [N, A]: the actions given.
+    /// f32 `[N, A]`: the actions given.
     #[prost(bytes = "vec", tag = "9")]
     pub actions: Vec<u8>,
-    /// f32 [N, D]: the observation after the action (the terminal one where the episode ended,
+    /// f32 `[N, D]`: the observation after the action (the terminal one where the episode ended,
     /// whatever the autoreset mode).
     #[prost(bytes = "vec", tag = "10")]
     pub observations: Vec<u8>,
-    /// f32 [N].
+    /// f32 `[N]`.
     #[prost(bytes = "vec", tag = "11")]
     pub rewards: Vec<u8>,
-    /// f32 [N, K]: the reward terms (they sum to the reward).
+    /// f32 `[N, K]`: the reward terms (they sum to the reward).
     #[prost(bytes = "vec", tag = "12")]
     pub reward_terms: Vec<u8>,
-    /// u8 [N].
+    /// u8 `[N]`.
     #[prost(bytes = "vec", tag = "13")]
     pub terminated: Vec<u8>,
-    /// u8 [N].
+    /// u8 `[N]`.
     #[prost(bytes = "vec", tag = "14")]
     pub truncated: Vec<u8>,
-    /// u8 [N]: the episode ended by a physics fault (implies terminated).
+    /// u8 `[N]`: the episode ended by a physics fault (implies terminated).
     #[prost(bytes = "vec", tag = "15")]
     pub physics_fault: Vec<u8>,
-    /// f64 [N, I]: diagnostics (`tripod_env::INFO_FIELDS`).
+    /// f64 `[N, I]`: diagnostics (`tripod_env::INFO_FIELDS`).
     #[prost(bytes = "vec", tag = "16")]
     pub infos: Vec<u8>,
 }
@@ -139,10 +139,10 @@ pub struct EpisodeStart {
     /// Generator position (high 64 bits).
     #[prost(uint64, tag = "9")]
     pub rng_word_pos_hi: u64,
-    /// f32 [D]: the first observation.
+    /// f32 `[D]`: the first observation.
     #[prost(bytes = "vec", tag = "10")]
     pub observation: Vec<u8>,
-    /// f64 [I]: the diagnostics after the reset.
+    /// f64 `[I]`: the diagnostics after the reset.
     #[prost(bytes = "vec", tag = "11")]
     pub info: Vec<u8>,
 }

@@ -463,9 +463,8 @@ impl TripodEnv {
                     energy_j += power * dt;
                     // The damping is implicit: its torque acts on the end-of-step velocity.
                     let qd = &physics.state().joint_vel_rad_per_s;
-                    for j in 0..NUM_JOINTS {
-                        self.joint_effort_nm[j] =
-                            drive.torque_nm[j] - drive.damping_nm_s_per_rad[j] * qd[j];
+                    for (j, effort) in self.joint_effort_nm.iter_mut().enumerate() {
+                        *effort = drive.torque_nm[j] - drive.damping_nm_s_per_rad[j] * qd[j];
                     }
                     if !sane {
                         fault = true;

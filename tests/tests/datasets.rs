@@ -54,7 +54,7 @@ fn record(
         vec.step(&actions).unwrap();
         rec.record_step(&vec, &actions).unwrap();
         let b = vec.buffers();
-        for i in 0..NUM_ENVS {
+        for (i, env_truth) in truth.iter_mut().enumerate() {
             if b.reset_in_step[i] && !b.has_final[i] {
                 continue; // next-step reset row: not a transition
             }
@@ -248,9 +248,7 @@ fn bad_files_give_errors_that_name_the_file() {
 
     let truncated = dir.path().join("truncated.mcap");
     corrupt_copy(&good, &truncated, |b| b.truncate(len / 2));
-    let e = read_recording(&truncated)
-        .err()
-        .expect("a truncated file must not read");
+    let e = read_recording(&truncated).expect_err("a truncated file must not read");
     assert!(e.to_string().contains("truncated.mcap"), "{e}");
 
     // A flipped byte in the middle of a chunk's compressed data: the chunk CRC (or the
@@ -260,9 +258,7 @@ fn bad_files_give_errors_that_name_the_file() {
     let at = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
     let flipped = dir.path().join("flipped.mcap");
     corrupt_copy(&good, &flipped, |b| b[at] ^= 0x5a);
-    let e = read_recording(&flipped)
-        .err()
-        .expect("a corrupt chunk must not read");
+    let e = read_recording(&flipped).expect_err("a corrupt chunk must not read");
     assert!(
         matches!(e, Error::Mcap { .. } | Error::Decode { .. }),
         "{e}"
