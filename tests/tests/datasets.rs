@@ -63,11 +63,11 @@ fn record(
             } else {
                 &b.observations
             };
-            truth[i].0.extend_from_slice(&obs[i * d..(i + 1) * d]);
-            truth[i]
+            env_truth.0.extend_from_slice(&obs[i * d..(i + 1) * d]);
+            env_truth
                 .1
                 .extend_from_slice(&actions[i * NUM_JOINTS..(i + 1) * NUM_JOINTS]);
-            truth[i].2.push(b.rewards[i]);
+            env_truth.2.push(b.rewards[i]);
         }
     }
     rec.finish().unwrap();
