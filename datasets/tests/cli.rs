@@ -1,0 +1,118 @@
+//! The `tripod` binary end to end: rollout into shards, info, replay of a recorded episode,
+//! recover of a cut file, and clear errors for bad arguments.
+
+use std::path::Path;
+use std::process::Command;
+
+fn tripod(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tripod"))
+        .args(args)
+        .output()
+        .expect("the tripod binary runs")
+}
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn rollout_info_replay_recover() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("data");
+    let o = tripod(&[
+        "rollout",
+        "--task",
+        "lift-leg",
+        "--policy",
+        "random",
+        "--envs",
+        "4",
+        "--episodes",
+        "6",
+        "--max-episode-steps",
+        "15",
+        "--shard-episodes",
+        "4",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let shards: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
+    assert!(
+        shards.len() >= 2,
+        "episode-count sharding made {} files",
+        shards.len()
+    );
+    let rec = tripod_datasets::read_recording(&out).unwrap();
+    assert!(rec.episodes.len() >= 6);
+    assert_eq!(rec.info.task, "lift-leg");
+
+    let o = tripod(&["info", out.to_str().unwrap()]);
+    assert!(
+        o.status.success() && text(&o).contains("/rl/step"),
+        "{}",
+        text(&o)
+    );
+
+    let id = rec.episodes[rec.episodes.len() - 1].episode_id.to_string();
+    let o = tripod(&["replay", out.to_str().unwrap(), "--episode", &id]);
+    assert!(
+        o.status.success() && text(&o).contains("bit-identical"),
+        "{}",
+        text(&o)
+    );
+
+    // A file cut short (as a kill leaves it) recovers.
+    let first = out.join("rollout-00000.mcap");
+    let bytes = std::fs::read(&first).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 9 / 10]).unwrap();
+    let fixed = dir.path().join("fixed.mcap");
+    let o = tripod(&[
+        "recover",
+        cut.to_str().unwrap(),
+        "--out",
+        fixed.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(Path::new(&fixed).exists());
+    tripod_datasets::read_recording(&fixed).unwrap();
+}
+
+#[test]
+fn bad_arguments_and_files_fail_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tripod(&["info", dir.path().join("missing.mcap").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("missing.mcap"), "{}", text(&o));
+    // A directory that cannot be made (its parent is a file): refused before simulating.
+    let file = dir.path().join("file.txt");
+    std::fs::write(&file, b"x").unwrap();
+    let under_file = file.join("sub");
+    let o = tripod(&[
+        "rollout",
+        "--out",
+        under_file.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("file.txt/sub"), "{}", text(&o));
+    let o = tripod(&[
+        "rollout",
+        "--compression",
+        "brotli",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("brotli"),
+        "{}",
+        text(&o)
+    );
+}
