@@ -314,32 +314,43 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         part = partial.pop(e.episode_id, None)
         if part is None:
             continue
-        # np.concatenate copies: the episode owns contiguous arrays, not views of the file's.
-        rows = {c: np.concatenate([r[c] for r in part.rows]) if part.rows else None
-                for c in ("obs", "act", "rew", "terms", "term", "trunc", "fault", "infos")}
-        t = 0 if rows["rew"] is None else int(rows["rew"].shape[0])
+        t = sum(int(r["rew"].shape[0]) for r in part.rows)
         if t != e.length:
             raise CorruptRecordingError(
                 f"{p}: episode {e.episode_id} has {t} transitions, its end record says {e.length}",
                 path=str(p))
-        if t == 0:
-            rows = {"obs": np.zeros((0, d), np.float32), "act": np.zeros((0, a), np.float32),
-                    "rew": np.zeros(0, np.float32), "terms": np.zeros((0, k), np.float32),
-                    "term": np.zeros(0, np.uint8), "trunc": np.zeros(0, np.uint8),
-                    "fault": np.zeros(0, np.uint8), "infos": np.zeros((0, ni))}
-        diag = np.vstack([part.info0[None, :], rows["infos"]])
-        infos: dict[str, NDArray[Any]] = {name: diag[:, j] for j, name in enumerate(fields)}
+        # One allocation per array, filled from the (strided) views of the file's arrays: the
+        # episode owns contiguous arrays, and each value is copied once. The per-field info
+        # arrays are rows of (fields, T + 1) arrays, so each is contiguous too.
+        obs = np.empty((t + 1, d), np.float32)
+        obs[0] = part.obs0
+        act = np.empty((t, a), np.float32)
+        rew = np.empty(t, np.float32)
+        flags = np.empty((3, t), np.bool_)
+        diag = np.empty((ni, t + 1))
+        diag[:, 0] = part.info0
+        term_rows = np.zeros((k, t + 1), np.float32)
+        at = 0
+        for r in part.rows:
+            m = int(r["rew"].shape[0])
+            obs[1 + at:1 + at + m] = r["obs"]
+            act[at:at + m] = r["act"]
+            rew[at:at + m] = r["rew"]
+            flags[0, at:at + m] = r["term"]
+            flags[1, at:at + m] = r["trunc"]
+            flags[2, at:at + m] = r["fault"]
+            diag[:, 1 + at:1 + at + m] = r["infos"].T
+            term_rows[:, 1 + at:1 + at + m] = r["terms"].T
+            at += m
+        infos: dict[str, NDArray[Any]] = {name: diag[j] for j, name in enumerate(fields)}
         for j, name in enumerate(terms):
-            infos[f"reward_{name}"] = np.concatenate([[np.float32(0)], rows["terms"][:, j]])
-        infos["physics_fault"] = np.concatenate([[False], rows["fault"].astype(bool)])
+            infos[f"reward_{name}"] = term_rows[j]
+        infos["physics_fault"] = np.concatenate([[False], flags[2]])
         s = part.start
         yield Episode(
             episode_id=int(e.episode_id), env_index=int(e.env_index),
-            seed=int(s.seed) if s.has_seed else None,
-            observations=np.vstack([part.obs0[None, :], rows["obs"]]),
-            actions=np.ascontiguousarray(rows["act"]), rewards=rows["rew"],
-            terminations=rows["term"].astype(bool), truncations=rows["trunc"].astype(bool),
-            infos=infos, path=str(p))
+            seed=int(s.seed) if s.has_seed else None, observations=obs, actions=act,
+            rewards=rew, terminations=flags[0], truncations=flags[1], infos=infos, path=str(p))
 
 
 def to_minari(episodes: Iterable[Episode] | str | Path, dataset_id: str, *,
