@@ -15,7 +15,8 @@
 //! - [`task`]: stand, walk and lift-leg tasks, reward terms, episode ends;
 //! - [`randomization`]: domain randomisation;
 //! - [`env`], [`vec_env`]: one env, and N envs stepped with rayon into contiguous buffers;
-//! - [`analysis`]: analytic models used as oracles.
+//! - [`analysis`]: analytic models used as oracles;
+//! - [`gait`]: scripted gaits (the thesis's motions) that stand in for a policy.
 //!
 //! ```
 //! use tripod_env::{EnvConfig, TripodEnv};
@@ -31,6 +32,7 @@ pub mod analysis;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod gait;
 pub mod motor;
 pub mod observation;
 pub mod physics;

@@ -2,7 +2,7 @@
 //!
 //! This crate only converts types (numpy arrays, dicts, exceptions) and releases the GIL
 //! around simulation work; it holds no physics. Its modules mirror `tripod-env`'s one to one:
-//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
+//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`gait`], [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
 //! point runs under [`error::guard`], which turns a panic into `tripod_gym.InternalError`.
 
 use pyo3::prelude::*;
@@ -12,6 +12,7 @@ pub mod config;
 pub mod datasets;
 pub mod env;
 pub mod error;
+pub mod gait;
 pub mod physics;
 pub mod vec_env;
 
@@ -25,6 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     datasets::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
+    m.add_class::<gait::NativeShiftAndLift>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
     Ok(())
 }

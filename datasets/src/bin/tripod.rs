@@ -20,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use tripod_datasets::{
     read_recording, recover, replay_episode, Compression, Recorder, RecorderOptions, WriterOptions,
 };
+use tripod_env::gait::{ShiftAndLift, ShiftAndLiftConfig};
 use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
 
 #[derive(Parser)]
@@ -46,6 +47,9 @@ enum Policy {
     Random,
     /// All-zero actions: position targets at the nominal pose.
     Zero,
+    /// The scripted shift-and-lift walking gait (`tripod_env::gait`), one per env, restarted
+    /// at every reset.
+    ShiftAndLift,
 }
 
 #[derive(Subcommand)]
@@ -290,6 +294,14 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
     let policy_name = match a.policy {
         Policy::Random => format!("random(seed={})", a.seed),
         Policy::Zero => "zero".to_string(),
+        Policy::ShiftAndLift => "shift-and-lift".to_string(),
+    };
+    let mut gaits = match a.policy {
+        Policy::ShiftAndLift => {
+            let g = ShiftAndLift::new(vec.env(0).config(), ShiftAndLiftConfig::default())?;
+            vec![g; a.envs]
+        }
+        _ => Vec::new(),
     };
     let writer = WriterOptions::new()
         .compression(a.compression)
@@ -325,13 +337,27 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
             interrupted = true;
             break;
         }
-        if let Policy::Random = a.policy {
-            for x in actions.iter_mut() {
-                *x = rng.random_range(-1.0..=1.0);
+        match a.policy {
+            Policy::Random => {
+                for x in actions.iter_mut() {
+                    *x = rng.random_range(-1.0..=1.0);
+                }
             }
+            Policy::ShiftAndLift => {
+                for (g, row) in gaits.iter_mut().zip(actions.chunks_mut(NUM_JOINTS)) {
+                    row.copy_from_slice(&g.act());
+                }
+            }
+            Policy::Zero => {}
         }
         vec.step(&actions)?;
         rec.record_step(&vec, &actions)?;
+        // An env reset in this step starts its gait over for the next one.
+        for (g, &reset) in gaits.iter_mut().zip(&vec.buffers().reset_in_step) {
+            if reset {
+                g.reset();
+            }
+        }
         if rec.steps() % 16 == 0 {
             let secs = t0.elapsed().as_secs_f64();
             let s = rec.stats();

@@ -4,7 +4,7 @@ Runs a policy in ``--envs`` envs stepped together until ``--episodes`` episodes 
 recording every one to MCAP shards in ``--out`` (``rollout-00000.mcap``, ...; split with
 ``--shard-episodes`` or ``--shard-mb``). Policies: a run folder of ``python -m tripod_gym
 train`` (its ``policy.npz``, run in numpy, with the run's config), ``random`` (seeded uniform
-actions) or ``zero`` (hold the nominal pose). A progress bar shows episodes, env steps/s and
+actions), ``zero`` (hold the nominal pose) or a scripted gait (``shift-and-lift``). A progress bar shows episodes, env steps/s and
 MB written; a summary ends the run. Ctrl-C or SIGTERM finishes the files properly (summary
 and index written) and exits with status 130.
 
@@ -26,6 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .gaits import GAITS, make_gait
 from .sim2sim import npz_policy
 from .vector import TripodVectorEnv
 
@@ -41,7 +42,9 @@ def make_policy(policy: str, num_envs: int, seed: int) -> tuple[Callable[[np.nda
         return (lambda obs: rng.uniform(-1, 1, (num_envs, 9)).astype(np.float32)), None
     if policy == "zero":
         return (lambda obs: np.zeros((num_envs, 9), np.float32)), None
-    raise SystemExit(f"--policy {policy!r}: a run folder, 'random' or 'zero'")
+    if policy in GAITS:
+        return (lambda obs: np.zeros((num_envs, 9), np.float32)), None  # replaced in rollout()
+    raise SystemExit(f"--policy {policy!r}: a run folder, 'random', 'zero' or one of {sorted(GAITS)}")
 
 
 def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, *, seed: int = 0,
@@ -57,6 +60,10 @@ def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, 
     if max_episode_steps is not None:
         kwargs["task_max_episode_steps"] = max_episode_steps
     venv = TripodVectorEnv(envs, task=task, config=config or run_config, num_threads=threads, **kwargs)
+    gaits = [make_gait(policy, venv.config_toml) for _ in range(envs)] if policy in GAITS else None
+    if gaits is not None:
+        def act(obs: np.ndarray) -> np.ndarray:  # noqa: F811  (one scripted gait per env)
+            return np.stack([g.act() for g in gaits])
     stop = {"signal": None}
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -74,10 +81,17 @@ def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, 
     steps = 0
     try:
         obs, _ = venv.reset(seed=seed)
+        pending = np.zeros(envs, bool)
         done_eps = 0
         while done_eps < episodes and stop["signal"] is None:
-            obs, *_ = venv.step(act(obs))
+            obs, _, term, trunc, _ = venv.step(act(obs))
             steps += 1
+            if gaits is not None:
+                # Next-step autoreset: an env that ended now resets in the next step, so its
+                # gait starts over after that one.
+                for i in np.flatnonzero(pending):
+                    gaits[i].reset()
+                pending = term | trunc
             if steps % 16 == 0 or bar is None:
                 s = venv.recording_stats() or {}
                 now = int(s.get("episodes", 0))
@@ -109,7 +123,8 @@ def main(argv: list[str] | None = None) -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=["stand", "walk", "lift-leg"], default=None,
                    help="default: the run's task for a run folder, else walk")
-    p.add_argument("--policy", default="random", help="a run folder, 'random' or 'zero'")
+    p.add_argument("--policy", default="random",
+                   help="a run folder, 'random', 'zero' or a scripted gait ('shift-and-lift')")
     p.add_argument("--envs", type=int, default=64)
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--out", type=Path, required=True, help="output directory of MCAP shards")

@@ -7,8 +7,9 @@ own observations. Reported per episode and as medians: returns and lengths on ea
 the platform's position difference at the end and its RMS over the episode, each engine's
 horizontal displacement, and when the platforms first drift 1 cm apart.
 
-Policies: a run folder (its ``policy.npz``, run in numpy), ``zero`` (hold the nominal pose)
-or ``random`` (seeded uniform actions, identical on both engines).
+Policies: a run folder (its ``policy.npz``, run in numpy), ``zero`` (hold the nominal pose),
+``random`` (seeded uniform actions, identical on both engines) or a scripted gait
+(``shift-and-lift``, :mod:`tripod_gym.gaits`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .envs import TripodEnv
+from .gaits import GAITS, make_gait
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -62,13 +64,18 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
         acts: dict[str, Policy]
         if trained is not None:
             acts = {b: trained for b in envs}
+        elif policy in GAITS:
+            gaits = {b: make_gait(str(policy), envs[b].config_toml) for b in envs}
+            for g in gaits.values():
+                g.reset()
+            acts = {b: gaits[b].act for b in envs}
         elif policy == "zero":
             acts = {b: (lambda o: np.zeros(9, np.float32)) for b in envs}
         elif policy == "random":
             rngs = {b: np.random.default_rng(ep_seed) for b in envs}
             acts = {b: (lambda o, r=rngs[b]: r.uniform(-1, 1, 9).astype(np.float32)) for b in envs}
         else:
-            raise ValueError(f"policy {policy!r}: a run folder, 'zero' or 'random'")
+            raise ValueError(f"policy {policy!r}: a run folder, 'zero', 'random' or a scripted gait")
         traj: dict[str, list[np.ndarray]] = {b: [] for b in envs}
         out: dict[str, dict[str, Any]] = {}
         for b, env in envs.items():
@@ -114,7 +121,7 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m tripod_gym sim2sim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero' or 'random' (default: zero)")
+    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero', 'random' or a scripted gait ('shift-and-lift') (default: zero)")
     ap.add_argument("--task", default="walk", choices=["stand", "walk", "lift-leg"])
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)

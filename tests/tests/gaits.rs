@@ -1,0 +1,108 @@
+//! The scripted shift-and-lift gait walks on both physics engines, and the two engines agree
+//! on how far it gets (issue 5's sim-to-sim check with a scripted gait).
+
+use tripod_env::gait::{ShiftAndLift, ShiftAndLiftConfig};
+use tripod_env::{Backend, EnvConfig, TaskKind, TripodEnv};
+use tripod_tests::BACKENDS;
+
+const SECS: f64 = 10.0;
+
+struct Walk {
+    x_m: f64,
+    y_m: f64,
+    max_tilt_rad: f64,
+    fell: bool,
+}
+
+fn walk(backend: Backend, seed: u64) -> Walk {
+    let mut cfg = EnvConfig::default();
+    cfg.sim.backend = backend;
+    cfg.task.kind = TaskKind::Walk;
+    cfg.task.max_episode_steps = 100_000;
+    let mut gait = ShiftAndLift::new(&cfg, ShiftAndLiftConfig::default()).unwrap();
+    let steps = (SECS / cfg.sim.control_dt_secs()).round() as usize;
+    let mut env = TripodEnv::new(cfg).unwrap();
+    let mut obs = vec![0.0; env.observation_dim()];
+    let mut terms = vec![0.0; env.reward_terms().len()];
+    env.reset(Some(seed), &mut obs).unwrap();
+    gait.reset();
+    let mut max_tilt: f64 = 0.0;
+    for _ in 0..steps {
+        let out = env.step(&gait.act(), &mut obs, &mut terms).unwrap();
+        if let Some(s) = env.state() {
+            max_tilt = max_tilt.max(s.tilt_rad());
+        }
+        if out.terminated {
+            let s = env.state();
+            return Walk {
+                x_m: s.map_or(0.0, |s| s.world_from_base.translation.x),
+                y_m: s.map_or(0.0, |s| s.world_from_base.translation.y),
+                max_tilt_rad: max_tilt,
+                fell: true,
+            };
+        }
+    }
+    let t = env.state().unwrap().world_from_base.translation.vector;
+    Walk {
+        x_m: t.x,
+        y_m: t.y,
+        max_tilt_rad: max_tilt,
+        fell: false,
+    }
+}
+
+#[test]
+fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
+    let planned = ShiftAndLift::new(&EnvConfig::default(), ShiftAndLiftConfig::default())
+        .unwrap()
+        .planned_speed_m_per_s()
+        * (SECS - 0.5);
+    let mut x = Vec::new();
+    for backend in BACKENDS {
+        for seed in [0, 1, 2] {
+            let w = walk(backend, seed);
+            println!(
+                "{backend:?} seed {seed}: x {:.3} m, y {:.3} m (planned x {planned:.3}), max tilt {:.3} rad, fell {}",
+                w.x_m, w.y_m, w.max_tilt_rad, w.fell
+            );
+            assert!(!w.fell, "{backend:?} seed {seed} fell");
+            // Open loop on a real contact model: feet slip and lag, so the robot covers less
+            // than the plan, but at least half of it, in the planned direction.
+            assert!(
+                w.x_m > 0.5 * planned,
+                "{backend:?} seed {seed}: only {:.3} m",
+                w.x_m
+            );
+            x.push((backend, w.x_m, w.x_m.hypot(w.y_m)));
+        }
+    }
+    let mean = |b: Backend, f: fn(&(Backend, f64, f64)) -> f64| {
+        let v: Vec<f64> = x.iter().filter(|e| e.0 == b).map(f).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (r, p) = (
+        mean(Backend::Reduced, |e| e.1),
+        mean(Backend::Rapier, |e| e.1),
+    );
+    let (rn, pn) = (
+        mean(Backend::Reduced, |e| e.2),
+        mean(Backend::Rapier, |e| e.2),
+    );
+    println!(
+        "mean over {SECS} s: forward reduced {r:.3} m, rapier {p:.3} m (ratio {:.3}); distance reduced {rn:.3} m, rapier {pn:.3} m (ratio {:.3})",
+        p / r,
+        pn / rn
+    );
+    // Issue 5: the engines agree on a scripted gait's displacement over 10 s within 10%.
+    // They differ in friction (rapier's is 8-15% weaker than Coulomb, see
+    // physics_validation) and where rotor inertia sits, so feet slip differently; 10% is the
+    // issue's bound, and the measured gap is about 5% forward and 2-3% in distance.
+    assert!(
+        (p / r - 1.0).abs() < 0.10,
+        "forward: reduced {r:.3} m, rapier {p:.3} m"
+    );
+    assert!(
+        (pn / rn - 1.0).abs() < 0.10,
+        "distance: reduced {rn:.3} m, rapier {pn:.3} m"
+    );
+}
