@@ -6,8 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup)" >&2; exit 1; }
+# (builds the `tripod` binary too, for its own end-to-end tests and the Python suite's)
 cargo test --release
-# The `tripod` binary: the Python suite drives it (rollout, recover, kill tests).
-cargo build --release --bin tripod
 bash scripts/setup-python.sh
 .venv/bin/python -m pytest tests/python -q "$@"

@@ -96,7 +96,7 @@ fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
     // Issue 5: the engines agree on a scripted gait's displacement over 10 s within 10%.
     // They differ in friction (rapier's is 8-15% weaker than Coulomb, see
     // physics_validation) and where rotor inertia sits, so feet slip differently; 10% is the
-    // issue's bound, and the measured gap is about 5% forward and 2-3% in distance.
+    // issue's bound; the measured gap is about 1.3%.
     assert!(
         (p / r - 1.0).abs() < 0.10,
         "forward: reduced {r:.3} m, rapier {p:.3} m"

@@ -3,9 +3,10 @@ for a policy, the baseline a learned gait has to beat.
 
 :class:`ShiftAndLift` moves the platform part of the way towards the support line of two
 stance legs, then swings the third leg forward (repositioning type A of the thesis's
-fig. 3.10), one leg after the other. Open loop, in position mode. Measured with the defaults
-on the default robot: about 0.44 m in 10 s (0.046 m/s, planned 0.043 m/s) with ~0.15 m of
-sideways drift and no falls, on both physics engines (they agree within 6%).
+fig. 3.10), one leg after the other (a, b, c, a, c, b). Open loop, in position mode.
+Measured with the defaults on the default robot: about 0.48 m in 10 s (planned 0.041 m/s)
+with ~0.09 m of sideways drift and no falls, on both physics engines (they agree within
+1.3%).
 
 Example::
 
