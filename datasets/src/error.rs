@@ -118,6 +118,17 @@ impl Error {
         }
     }
 
+    /// Maps an MCAP writer error for `path`: I/O failures (a full disk, a closed file) become
+    /// [`Error::Io`], the rest [`Error::Mcap`].
+    pub(crate) fn mcap_write(
+        path: &std::path::Path,
+    ) -> impl Fn(mcap::McapError) -> Self + Copy + '_ {
+        move |e| match e {
+            mcap::McapError::Io(io) => Error::io(path, "writing", io),
+            e => Error::mcap(path, e),
+        }
+    }
+
     pub(crate) fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         Error::Format {
             path: path.into(),

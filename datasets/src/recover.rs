@@ -36,10 +36,7 @@ pub fn recover(input: impl AsRef<Path>, output: impl AsRef<Path>) -> Result<Reco
     )
     .map_err(|e| Error::mcap(input, e))?;
     let file = File::create(output).map_err(|e| Error::io(output, "creating file", e))?;
-    let out_err = |e: mcap::McapError| match e {
-        mcap::McapError::Io(io) => Error::io(output, "writing", io),
-        e => Error::mcap(output, e),
-    };
+    let out_err = Error::mcap_write(output);
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_level(1)

@@ -460,10 +460,7 @@ impl WriterThread {
         if let Compression::Zstd { level } = self.options.compression {
             opts = opts.compression_level(level);
         }
-        let mcap_err = |e: mcap::McapError| match e {
-            mcap::McapError::Io(io) => Error::io(&path, "writing", io),
-            e => Error::mcap(&path, e),
-        };
+        let mcap_err = Error::mcap_write(&path);
         let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err)?;
         // Flushing the header now surfaces a full disk before any simulation.
         w.flush().map_err(mcap_err)?;
@@ -489,10 +486,7 @@ impl WriterThread {
             return Ok(());
         }
         let path = self.path().to_path_buf();
-        let mcap_err = |e: mcap::McapError| match e {
-            mcap::McapError::Io(io) => Error::io(&path, "writing", io),
-            e => Error::mcap(&path, e),
-        };
+        let mcap_err = Error::mcap_write(&path);
         let (w, ids) = self.current.as_mut().expect("a file is open while running");
         // Close the chunk of main-channel messages, write the side ones, close theirs.
         w.flush().map_err(mcap_err)?;
@@ -519,10 +513,7 @@ impl WriterThread {
         }
         if let Some((mut w, _)) = self.current.take() {
             let path = self.path().to_path_buf();
-            w.finish().map_err(|e| match e {
-                mcap::McapError::Io(io) => Error::io(&path, "writing", io),
-                e => Error::mcap(&path, e),
-            })?;
+            w.finish().map_err(Error::mcap_write(&path))?;
             let mut buf = w.into_inner();
             use std::io::Write;
             buf.flush().map_err(|e| Error::io(&path, "writing", e))?;
@@ -555,10 +546,7 @@ impl WriterThread {
         // A closed queue without Finish means the writer was dropped mid-way: finish anyway.
         while let Ok(command) = rx.recv() {
             let path = self.path().to_path_buf();
-            let mcap_err = |e: mcap::McapError| match e {
-                mcap::McapError::Io(io) => Error::io(&path, "writing", io),
-                e => Error::mcap(&path, e),
-            };
+            let mcap_err = Error::mcap_write(&path);
             let (w, ids) = self.current.as_mut().expect("a file is open while running");
             match command {
                 Command::Channel {

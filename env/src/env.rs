@@ -447,6 +447,7 @@ impl TripodEnv {
         }
         let mut energy_j = 0.0;
         let mut fault = false;
+        let mut last_drive = None;
         for k in 0..decimation {
             self.commands.push_back(command);
             let applied = self
@@ -461,11 +462,7 @@ impl TripodEnv {
             match result {
                 Ok((drive, power, sane)) => {
                     energy_j += power * dt;
-                    // The damping is implicit: its torque acts on the end-of-step velocity.
-                    let qd = &physics.state().joint_vel_rad_per_s;
-                    for (j, effort) in self.joint_effort_nm.iter_mut().enumerate() {
-                        *effort = drive.torque_nm[j] - drive.damping_nm_s_per_rad[j] * qd[j];
-                    }
+                    last_drive = Some(drive);
                     if !sane {
                         fault = true;
                         break;
@@ -475,6 +472,14 @@ impl TripodEnv {
                     fault = true;
                     break;
                 }
+            }
+        }
+        if let Some(drive) = last_drive {
+            // The last physics step's motor torques. The damping is implicit: its torque acts
+            // on the end-of-step velocity.
+            let qd = &physics.state().joint_vel_rad_per_s;
+            for (j, effort) in self.joint_effort_nm.iter_mut().enumerate() {
+                *effort = drive.torque_nm[j] - drive.damping_nm_s_per_rad[j] * qd[j];
             }
         }
         self.elapsed_steps += 1;

@@ -263,15 +263,7 @@ impl VecEnv {
                 return Err(e);
             }
             if mask.is_none_or(|m| m[i]) {
-                self.pending_reset[i] = false;
-                let b = &mut self.buffers;
-                b.rewards[i] = 0.0;
-                b.terminated[i] = false;
-                b.truncated[i] = false;
-                b.physics_fault[i] = false;
-                b.has_final[i] = false;
-                b.reset_in_step[i] = false;
-                b.reward_terms[i * self.num_terms..(i + 1) * self.num_terms].fill(0.0);
+                self.clear_step_outputs(i);
             }
         }
         Ok(())
@@ -288,7 +280,15 @@ impl VecEnv {
         let b = &mut self.buffers;
         self.envs[i].reset_with_rng_state(state, &mut b.observations[i * d..(i + 1) * d])?;
         b.info[i * INFO_DIM..(i + 1) * INFO_DIM].copy_from_slice(self.envs[i].info());
+        self.clear_step_outputs(i);
+        Ok(())
+    }
+
+    /// After env `i` was reset: no pending autoreset, and its step outputs (reward, terms,
+    /// flags) read as those of a fresh episode.
+    fn clear_step_outputs(&mut self, i: usize) {
         self.pending_reset[i] = false;
+        let b = &mut self.buffers;
         b.rewards[i] = 0.0;
         b.terminated[i] = false;
         b.truncated[i] = false;
@@ -296,7 +296,6 @@ impl VecEnv {
         b.has_final[i] = false;
         b.reset_in_step[i] = false;
         b.reward_terms[i * self.num_terms..(i + 1) * self.num_terms].fill(0.0);
-        Ok(())
     }
 
     /// Steps every env with `actions` (`num_envs x 9`, row-major). All actions are checked

@@ -8,7 +8,8 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tripod_datasets::{
-    read_recording, recover, replay_episode, Error, Recorder, RecorderOptions, WriterOptions,
+    read_recording, recover, replay_episode, Error, Recorder, RecorderOptions, RolloutWriter,
+    WriteSummary, WriterOptions,
 };
 use tripod_env::{AutoresetMode, Backend, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
 
@@ -29,16 +30,15 @@ fn config(task: TaskKind, backend: Backend) -> EnvConfig {
 /// transition, in order.
 type Truth = Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>;
 
-/// Records `steps` random-action steps and returns the truth seen through the buffers.
-fn record(
-    path: &Path,
+/// Records `steps` random-action steps to `writer` and returns the truth seen through the
+/// buffers, with the writer's summary.
+fn record_to(
+    writer: RolloutWriter,
     cfg: EnvConfig,
     mode: AutoresetMode,
     steps: usize,
-    opts: WriterOptions,
-) -> Truth {
+) -> (Truth, WriteSummary) {
     let mut vec = VecEnv::new(cfg, NUM_ENVS, Some(2), mode).unwrap();
-    let writer = opts.create(path).unwrap();
     let mut rec =
         Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
     vec.reset(Seeds::Base(11)).unwrap();
@@ -70,8 +70,19 @@ fn record(
             env_truth.2.push(b.rewards[i]);
         }
     }
-    rec.finish().unwrap();
-    truth
+    let summary = rec.finish().unwrap();
+    (truth, summary)
+}
+
+/// [`record_to`] one file at `path`, written with `opts`.
+fn record(
+    path: &Path,
+    cfg: EnvConfig,
+    mode: AutoresetMode,
+    steps: usize,
+    opts: WriterOptions,
+) -> Truth {
+    record_to(opts.create(path).unwrap(), cfg, mode, steps).0
 }
 
 #[test]
@@ -189,38 +200,26 @@ fn shards_split_by_size_keep_every_episode() {
         WriterOptions::new(),
     );
     let shards = dir.path().join("shards");
-    let mut vec = VecEnv::new(
-        config(TaskKind::Walk, Backend::Reduced),
-        NUM_ENVS,
-        Some(2),
-        AutoresetMode::NextStep,
-    )
-    .unwrap();
     // ~40 kB per shard: episodes of 40 steps span several shards.
     let writer = WriterOptions::new()
         .shard_max_bytes(Some(40_000))
         .create_shards(&shards, "rollout")
         .unwrap();
-    let mut rec =
-        Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![0, 3])).unwrap();
-    vec.reset(Seeds::Base(11)).unwrap();
-    rec.record_reset(&vec, None, Seeds::Base(11)).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut actions = vec![0.0f32; NUM_ENVS * NUM_JOINTS];
-    for _ in 0..130 {
-        actions
-            .iter_mut()
-            .for_each(|a| *a = rng.random_range(-1.0..=1.0));
-        vec.step(&actions).unwrap();
-        rec.record_step(&vec, &actions).unwrap();
-    }
-    let summary = rec.finish().unwrap();
+    let (truth_shards, summary) = record_to(
+        writer,
+        config(TaskKind::Walk, Backend::Reduced),
+        AutoresetMode::NextStep,
+        130,
+    );
     assert!(summary.files.len() >= 4, "{} shards", summary.files.len());
     let a = read_recording(&one).unwrap();
     let b = read_recording(&shards).unwrap();
     assert_eq!(a.episodes, b.episodes);
     assert_eq!(a.message_counts, b.message_counts);
-    assert_eq!(truth_one.len(), NUM_ENVS);
+    assert_eq!(
+        truth_one, truth_shards,
+        "same seeds and actions, same rollout"
+    );
     // Each shard alone is a complete, readable file with the metadata.
     for f in &summary.files {
         read_recording(f).unwrap();

@@ -148,7 +148,11 @@ def read_info(path: str | Path) -> dict[str, Any]:
     is not a tripod-gym recording, :class:`RecordingVersionError` for another version."""
     p = Path(path)
     with open(p, "rb") as f:
-        meta = {m.name: dict(m.metadata) for m in _guard(p, lambda: list(_reader(f, p).iter_metadata()))}
+        return _info_of(_reader(f, p), p)
+
+
+def _info_of(reader: Any, p: Path) -> dict[str, Any]:
+    meta = {m.name: dict(m.metadata) for m in _guard(p, lambda: list(reader.iter_metadata()))}
     return _parse_info(p, meta)
 
 
@@ -217,8 +221,7 @@ def load_episodes(path: str | Path | Iterable[str | Path]) -> Iterator[Episode]:
     for p in files:
         with open(p, "rb") as f:
             reader = _reader(f, p)
-            meta = {m.name: dict(m.metadata) for m in _guard(p, lambda: list(reader.iter_metadata()))}
-            info = _parse_info(p, meta)
+            info = _info_of(reader, p)
             if first is None:
                 first = info
             elif (info["num_envs"], info["observation_dim"]) != (first["num_envs"], first["observation_dim"]):

@@ -26,24 +26,33 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .gaits import GAITS, make_gait
+from .gaits import GAITS, ShiftAndLift, make_gait
 from .sim2sim import npz_policy
 from .vector import TripodVectorEnv
 
 
-def make_policy(policy: str, num_envs: int, seed: int) -> tuple[Callable[[np.ndarray], np.ndarray], str | None]:
-    """The batched policy and the config of its run (None for ``random``/``zero``)."""
+def run_config(policy: str) -> str | None:
+    """The config of a run folder's policy (None for ``random``, ``zero`` and the gaits)."""
+    run = Path(policy)
+    return (run / "config.toml").read_text() if run.is_dir() else None
+
+
+def make_policy(policy: str, venv: TripodVectorEnv,
+                seed: int) -> tuple[Callable[[np.ndarray], np.ndarray], list[ShiftAndLift] | None]:
+    """The batched policy for `venv`, and, for a scripted gait, the gaits (one per env, to
+    restart whenever their env resets)."""
+    n = venv.num_envs
     run = Path(policy)
     if run.is_dir():
-        act = npz_policy(run / "policy.npz")
-        return act, (run / "config.toml").read_text()
+        return npz_policy(run / "policy.npz"), None
     if policy == "random":
         rng = np.random.default_rng(seed)
-        return (lambda obs: rng.uniform(-1, 1, (num_envs, 9)).astype(np.float32)), None
+        return (lambda obs: rng.uniform(-1, 1, (n, 9)).astype(np.float32)), None
     if policy == "zero":
-        return (lambda obs: np.zeros((num_envs, 9), np.float32)), None
+        return (lambda obs: np.zeros((n, 9), np.float32)), None
     if policy in GAITS:
-        return (lambda obs: np.zeros((num_envs, 9), np.float32)), None  # replaced in rollout()
+        gaits = [make_gait(policy, venv.config_toml) for _ in range(n)]
+        return (lambda obs: np.stack([g.act() for g in gaits])), gaits
     raise SystemExit(f"--policy {policy!r}: a run folder, 'random', 'zero' or one of {sorted(GAITS)}")
 
 
@@ -53,17 +62,14 @@ def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, 
             threads: int | None = None, progress: bool = True,
             config: str | None = None) -> dict[str, Any]:
     """Records `episodes` complete episodes; returns the summary (also ``out/summary.json``)."""
-    act, run_config = make_policy(policy, envs, seed)
-    if task is None and run_config is None and config is None:
+    config = config or run_config(policy)
+    if task is None and config is None:
         task = "walk"
     kwargs: dict[str, Any] = {}
     if max_episode_steps is not None:
         kwargs["task_max_episode_steps"] = max_episode_steps
-    venv = TripodVectorEnv(envs, task=task, config=config or run_config, num_threads=threads, **kwargs)
-    gaits = [make_gait(policy, venv.config_toml) for _ in range(envs)] if policy in GAITS else None
-    if gaits is not None:
-        def act(obs: np.ndarray) -> np.ndarray:  # noqa: F811  (one scripted gait per env)
-            return np.stack([g.act() for g in gaits])
+    venv = TripodVectorEnv(envs, task=task, config=config, num_threads=threads, **kwargs)
+    act, gaits = make_policy(policy, venv, seed)
     stop = {"signal": None}
 
     def on_signal(signum: int, frame: Any) -> None:
