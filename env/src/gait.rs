@@ -1,79 +1,299 @@
 //! Scripted gaits: the thesis's motions as controllers that produce the env's actions, so
 //! they stand in for a policy anywhere one is accepted (`tripod rollout --policy
-//! shift-and-lift`, `python -m tripod_gym rollout|sim2sim --policy shift-and-lift`). They
-//! are the baseline a learned gait has to beat.
+//! shift-and-lift|kick-and-swing`, `python -m tripod_gym rollout|sim2sim --policy ...`,
+//! `tripod_gym.gaits`). They are the baseline a learned gait has to beat.
 //!
-//! [`ShiftAndLift`] is the thesis's "move the centre of pressure towards the support line of
-//! the two stance legs, then reposition the third leg" strategy (section 3.2.1, repositioning
-//! type A of fig. 3.10), applied to each leg in turn and composed into walking:
+//! Both gaits move one leg at a time (the only static-to-dynamic gaits a tripod has, thesis
+//! section 3.2.4), in the order a, b, c, then a, c, b (mirror images, so the sideways drift a
+//! fixed a, b, c order builds up cancels in part: measured 0.13 -> 0.09 m in 10 s). One pass
+//! over the three legs is a *cycle*. Every foot target is turned into joint angles by the
+//! closed-form inverse kinematics of [`crate::analysis::kinematics`], then into position-mode
+//! actions around the nominal pose. The plan is made in the frame the robot was reset in and
+//! does not read the robot's state (open loop, as the thesis's motion generator is); with
+//! `follow_command` it reads the walk task's velocity command from the observation.
 //!
-//! 1. *lower*: the platform sinks by `lower_m` over `settle_secs` (more reach for the legs);
-//! 2. *shift* (`shift_secs`): with all feet planted, the platform moves horizontally from
-//!    the centroid of the three feet a fraction `shift_fraction` of the way towards the
-//!    midpoint of the two stance feet, moving the centre of pressure towards their support
-//!    line;
-//! 3. *swing* (`swing_secs`): the free foot rises by `lift_height_m` (half a sine) and moves
-//!    `step_length_m` along the heading (minimum-jerk), then lands;
-//! 4. the next leg, in the order a, b, c, a, c, b (alternating the sense of rotation halves
-//!    the sideways drift a fixed a, b, c order builds up, measured 0.13 -> 0.08 m in 10 s).
+//! # Footsteps and the repositioning types (fig. 3.10)
 //!
-//! Every foot target is turned into joint angles by the closed-form inverse kinematics of
-//! [`crate::analysis::kinematics`], then into position-mode actions around the nominal pose.
-//! It is open loop (it plans in the frame the robot was reset in and does not read the
-//! observation), as the thesis's motion generator is. A full shift (fraction 1) is out of
-//! reach for this robot's legs and mass distribution, as the thesis found; with a partial
-//! shift the robot tips briefly towards the swinging leg and the landing catches it, so the
-//! swing must be fast (the default 0.16 s).
+//! Each cycle moves the body by a planar displacement (forward, lateral, turn) in its own
+//! frame: the configured step or, with `follow_command`, the command times the cycle's
+//! duration, clamped to `max_step_length_m` and `max_turn_step_rad` (the legs' reach). Each
+//! swing puts its foot where the nominal stance of the cycle's goal pose has it, so a cycle
+//! ends in the nominal stance again. The platform's pose during a three-leg stance is the
+//! one that fits the feet best (their centroid, and the least-squares rotation onto the
+//! nominal footprint), so the body follows its feet.
+//!
+//! The thesis's fig. 3.10 sketches four ways to reposition the swing leg; its text says D
+//! "places one leg between the two stance legs", that B and C are "closely related" to A
+//! and lead to a roll torque from the swing leg, and that D is the special case where the
+//! centre of mass passes the support line. We read them (the figure itself is not in our
+//! copy) by the direction of the step relative to the two stance feet's support line, see
+//! [`Repositioning::classify`]: **A** away from the line (the leading leg stepping out),
+//! **B** / **C** along it, counter-clockwise / clockwise about the support triangle (rolling
+//! the swing leg sideways), **D** towards and possibly across it (between the stance legs).
+//! A walk is a composition of them: straight ahead is A, C, B (legs a, b, c), backwards is
+//! D, B, C, turning on the spot is B, B, B (counter-clockwise) or C, C, C, and any command
+//! mixes them. Every swing's type is counted ([`ScriptedGait::repositioning_counts`]).
+//!
+//! # The two gaits
+//!
+//! [`GaitKind::ShiftAndLift`] is the thesis's "move the centre of pressure towards the
+//! support line, then reposition the free leg" (section 3.2.1): with all feet planted the
+//! platform moves (minimum-jerk, `shift_secs`) from the feet's centroid a fraction
+//! `shift_fraction` of the way towards the midpoint of the two stance feet, then the free
+//! foot swings (`swing_secs`, half-sine lift, minimum-jerk step). A full shift (fraction 1)
+//! is out of reach for this robot's legs and mass distribution, as the thesis found (the
+//! whole-robot centre of mass moves only ~0.74x the platform's shift, and hip yaw binds);
+//! with a partial shift the robot tips briefly towards the swinging leg and the landing
+//! catches it, so the swing must be fast (the default 0.16 s).
+//!
+//! [`GaitKind::KickAndSwing`] is the gait the literature prefers for tripods (thesis
+//! sections 3.2.4 and 5; its refs. 12, 17 and 23): rather than moving the centre of pressure
+//! onto the support line, the swing leg first *kicks* (`kick_secs`): it extends while its
+//! foot is planted and rolls the robot about the stance feet's line towards that line, so
+//! that after lift-off the two-leg stance rises, stops short of the support line and falls
+//! back, giving the swing leg the whole rise and fall (`swing_secs`) to reposition. The kick
+//! is planned with the two-leg pendulum of [`crate::analysis::pendulum::two_leg_stance`]
+//! built from the robot's real mass distribution (the thesis's eqs. 3.94-3.96, which need
+//! the kick's angular velocity `phi'_0 = -w phi_0 tanh(w T / 2)` in the small-angle case; we
+//! solve the nonlinear pendulum for it by bisection): the angular velocity that brings the
+//! pendulum back to its three-leg angle `phi_0` exactly at touchdown. Its planned roll is
+//! fed forward into the stance legs' inverse kinematics (the body rotates about the stance
+//! feet's line); the swing foot leaves the roll behind over the first 30% of the swing and is
+//! then placed relative to the level body, so its clearance does not depend on how well the
+//! real roll follows the plan. It does not follow it fully: servo lag and the knee's action
+//! range make the real kick ~30% weaker than planned (measured), so the robot lands early.
+//! A partial shift makes up for it (`shift_fraction` 0.3 by default; with none the robot
+//! drags its feet and covers half the distance, measured 0.16 against 0.32 m in 10 s), the
+//! thesis's "constraint on the kicking force ... for a model deviating from the simple
+//! model". The kick is planned once per leg for the straight-ahead pose (turning changes the
+//! pose a little; the plan does not re-solve for it).
 
-use nalgebra::{Point3, Vector2, Vector3};
+use std::f64::consts::PI;
+
+use nalgebra::{
+    Isometry3, Point3, Rotation2, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::kinematics::{KneeBranch, LegGeometry};
+use crate::analysis::pendulum::{two_leg_stance, RollingPendulum};
 use crate::config::EnvConfig;
 use crate::error::{Error, Result};
 use crate::motor::ControlMode;
-use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS};
+use crate::observation::ObservationLayout;
+use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
-/// Parameters of [`ShiftAndLift`].
+/// Which scripted gait.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GaitKind {
+    /// Shift the centre of pressure towards the support line, then lift and swing.
+    ShiftAndLift,
+    /// Kick off with the swing leg, swing it during the two-leg stance's rise and fall.
+    KickAndSwing,
+}
+
+impl GaitKind {
+    /// Every gait.
+    pub const ALL: [GaitKind; 2] = [GaitKind::ShiftAndLift, GaitKind::KickAndSwing];
+
+    /// The gait's name on command lines (`shift-and-lift`, `kick-and-swing`).
+    pub fn name(self) -> &'static str {
+        match self {
+            GaitKind::ShiftAndLift => "shift-and-lift",
+            GaitKind::KickAndSwing => "kick-and-swing",
+        }
+    }
+
+    /// The gait called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+/// How a swing repositions its foot relative to the two stance feet (our reading of the
+/// thesis's fig. 3.10, see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Repositioning {
+    /// Away from the stance feet's support line (within 45 degrees of its outward normal).
+    A,
+    /// Along the support line, counter-clockwise about the support triangle.
+    B,
+    /// Along the support line, clockwise about the support triangle.
+    C,
+    /// Towards the support line (within 45 degrees of its inward normal): between the
+    /// stance legs.
+    D,
+}
+
+impl Repositioning {
+    /// Every type, in the order of [`ScriptedGait::repositioning_counts`].
+    pub const ALL: [Repositioning; 4] = [
+        Repositioning::A,
+        Repositioning::B,
+        Repositioning::C,
+        Repositioning::D,
+    ];
+
+    /// The type of a step of the swing foot from `from` to `to` (horizontal, any frame),
+    /// given the two stance feet; `None` for a step shorter than 1 mm (no repositioning).
+    pub fn classify(
+        stance: [Vector2<f64>; 2],
+        from: Vector2<f64>,
+        to: Vector2<f64>,
+    ) -> Option<Self> {
+        let step = to - from;
+        if step.norm() < MIN_STEP_M {
+            return None;
+        }
+        let line = stance[1] - stance[0];
+        let mut outward = Vector2::new(-line.y, line.x).normalize();
+        if outward.dot(&(from - stance[0])) < 0.0 {
+            outward = -outward;
+        }
+        let cos = outward.dot(&step) / step.norm();
+        let half_quarter = std::f64::consts::FRAC_1_SQRT_2;
+        Some(if cos >= half_quarter {
+            Repositioning::A
+        } else if cos <= -half_quarter {
+            Repositioning::D
+        } else if outward.perp(&step) > 0.0 {
+            Repositioning::B
+        } else {
+            Repositioning::C
+        })
+    }
+
+    /// The type's letter.
+    pub fn letter(self) -> &'static str {
+        match self {
+            Repositioning::A => "A",
+            Repositioning::B => "B",
+            Repositioning::C => "C",
+            Repositioning::D => "D",
+        }
+    }
+}
+
+/// Parameters of a [`ScriptedGait`]. Defaults depend on the gait: [`GaitConfig::for_kind`]
+/// (the `(default: X)` below are shift-and-lift's; kick-and-swing's differ where noted);
+/// [`GaitConfig::from_toml_str`] applies overrides over the chosen gait's defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct ShiftAndLiftConfig {
-    /// How far each foot moves per step, m (default: 0.06).
+pub struct GaitConfig {
+    /// Which gait (default: shift-and-lift).
+    pub kind: GaitKind,
+    /// Body displacement per cycle without a command, m (default: 0.06; kick-and-swing 0.08).
     pub step_length_m: f64,
+    /// Direction of that displacement in the body frame, rad (default: 0, forward, towards
+    /// leg a).
+    pub heading_rad: f64,
+    /// Body rotation per cycle without a command, rad, counter-clockwise (default: 0).
+    pub turn_step_rad: f64,
+    /// Read the walk task's velocity command from the observation (forward, lateral, yaw
+    /// rate) and step to track it, clamped to the limits below; tasks without a command
+    /// use the configured step (default: true).
+    pub follow_command: bool,
+    /// Largest body displacement per cycle a command can ask for, m (default: 0.08).
+    pub max_step_length_m: f64,
+    /// Largest body rotation per cycle a command can ask for, rad (default: 0.3).
+    pub max_turn_step_rad: f64,
     /// Foot clearance at mid-swing, m (default: 0.03).
     pub lift_height_m: f64,
     /// Fraction of the way from the feet's centroid to the stance feet's midpoint the
-    /// platform moves before a swing, 0..1 (default: 0.5).
+    /// platform moves before a swing, 0..1 (default: 0.5; kick-and-swing 0.3).
     pub shift_fraction: f64,
-    /// Duration of each shift, s (default: 0.3).
+    /// Duration of each three-leg platform move, s (default: 0.3; kick-and-swing 0.25).
     pub shift_secs: f64,
-    /// Duration of each swing, s (default: 0.16).
+    /// Duration of the kick before lift-off, s; 0 for none (default: 0; kick-and-swing
+    /// 0.12).
+    pub kick_secs: f64,
+    /// Duration of each swing, lift-off to touchdown, s (default: 0.16; kick-and-swing
+    /// 0.25).
     pub swing_secs: f64,
     /// How far the platform sinks at the start, m (default: 0.03).
     pub lower_m: f64,
     /// Duration of the initial lowering, s (default: 0.5).
     pub settle_secs: f64,
-    /// Walking direction in the reset frame, rad (default: 0, the +x axis, towards leg a).
-    pub heading_rad: f64,
 }
 
-impl Default for ShiftAndLiftConfig {
+impl Default for GaitConfig {
     fn default() -> Self {
-        Self {
-            step_length_m: 0.06,
-            lift_height_m: 0.03,
-            shift_fraction: 0.5,
-            shift_secs: 0.3,
-            swing_secs: 0.16,
-            lower_m: 0.03,
-            settle_secs: 0.5,
-            heading_rad: 0.0,
-        }
+        Self::shift_and_lift()
     }
 }
 
-impl ShiftAndLiftConfig {
-    fn validate(&self) -> Result<()> {
+impl GaitConfig {
+    /// The shift-and-lift gait's defaults.
+    pub fn shift_and_lift() -> Self {
+        Self {
+            kind: GaitKind::ShiftAndLift,
+            step_length_m: 0.06,
+            heading_rad: 0.0,
+            turn_step_rad: 0.0,
+            follow_command: true,
+            max_step_length_m: 0.08,
+            max_turn_step_rad: 0.3,
+            lift_height_m: 0.03,
+            shift_fraction: 0.5,
+            shift_secs: 0.3,
+            kick_secs: 0.0,
+            swing_secs: 0.16,
+            lower_m: 0.03,
+            settle_secs: 0.5,
+        }
+    }
+
+    /// The kick-and-swing gait's defaults.
+    pub fn kick_and_swing() -> Self {
+        Self {
+            kind: GaitKind::KickAndSwing,
+            step_length_m: 0.08,
+            shift_fraction: 0.3,
+            shift_secs: 0.25,
+            kick_secs: 0.12,
+            swing_secs: 0.25,
+            ..Self::shift_and_lift()
+        }
+    }
+
+    /// The defaults of gait `kind`.
+    pub fn for_kind(kind: GaitKind) -> Self {
+        match kind {
+            GaitKind::ShiftAndLift => Self::shift_and_lift(),
+            GaitKind::KickAndSwing => Self::kick_and_swing(),
+        }
+    }
+
+    /// Parses TOML overrides (`GaitConfig` fields) over the defaults of the gait named by
+    /// its `kind` key, else of `kind`, and validates the result.
+    pub fn from_toml_str(kind: GaitKind, text: &str) -> Result<Self> {
+        let parse_err = |message: String| Error::ConfigParse {
+            origin: None,
+            message,
+        };
+        let overrides: toml::Table =
+            toml::from_str(text).map_err(|e| parse_err(format!("gait: {e}")))?;
+        let kind = match overrides.get("kind") {
+            None => kind,
+            Some(v) => v.as_str().and_then(GaitKind::from_name).ok_or_else(|| {
+                parse_err(format!(
+                    "gait.kind = {v}: one of shift-and-lift, kick-and-swing"
+                ))
+            })?,
+        };
+        let mut table = toml::Table::try_from(Self::for_kind(kind))
+            .expect("every gait field is representable in TOML");
+        table.extend(overrides);
+        let cfg: Self = table
+            .try_into()
+            .map_err(|e: toml::de::Error| parse_err(format!("gait: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
         let positive = [
             ("gait.shift_secs", self.shift_secs),
             ("gait.swing_secs", self.swing_secs),
@@ -88,6 +308,9 @@ impl ShiftAndLiftConfig {
             ("gait.step_length_m", self.step_length_m),
             ("gait.lift_height_m", self.lift_height_m),
             ("gait.lower_m", self.lower_m),
+            ("gait.kick_secs", self.kick_secs),
+            ("gait.max_step_length_m", self.max_step_length_m),
+            ("gait.max_turn_step_rad", self.max_turn_step_rad),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -101,14 +324,25 @@ impl ShiftAndLiftConfig {
                 "must be in [0, 1]",
             ));
         }
-        if !self.heading_rad.is_finite() {
-            return Err(Error::invalid(
-                "gait.heading_rad",
-                self.heading_rad,
-                "must be finite",
-            ));
+        for (name, v) in [
+            ("gait.heading_rad", self.heading_rad),
+            ("gait.turn_step_rad", self.turn_step_rad),
+        ] {
+            if !v.is_finite() {
+                return Err(Error::invalid(name, v, "must be finite"));
+            }
         }
         Ok(())
+    }
+
+    /// Duration of one swing's phases (shift, kick, swing), s.
+    pub fn leg_period_secs(&self) -> f64 {
+        self.shift_secs + self.kick_secs + self.swing_secs
+    }
+
+    /// Duration of a cycle (every leg once), s.
+    pub fn cycle_secs(&self) -> f64 {
+        NUM_LEGS as f64 * self.leg_period_secs()
     }
 }
 
@@ -116,10 +350,14 @@ impl ShiftAndLiftConfig {
 enum Phase {
     Lower,
     Shift,
+    Kick,
     Swing,
 }
 
-/// Swing order: a, b, c, then a, c, b (mirror images, so sideways drifts cancel in part).
+/// Steps shorter than this are no step: the foot stays down, m.
+const MIN_STEP_M: f64 = 1e-3;
+
+/// Swing order: a, b, c, then a, c, b (two cycles).
 const ORDER: [usize; 6] = [0, 1, 2, 0, 2, 1];
 
 /// Minimum-jerk time law: 0 -> 1 with zero velocity and acceleration at both ends.
@@ -128,11 +366,110 @@ fn min_jerk(s: f64) -> f64 {
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
 
-/// The shift-and-lift walking gait (see the module docs). One instance per env; call
-/// [`ShiftAndLift::reset`] whenever that env resets.
+/// A planar pose: position and yaw in the reset frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Pose2 {
+    xy: Vector2<f64>,
+    yaw: f64,
+}
+
+impl Pose2 {
+    const IDENTITY: Pose2 = Pose2 {
+        xy: Vector2::new(0.0, 0.0),
+        yaw: 0.0,
+    };
+
+    /// A point given in this pose's frame, in the reset frame.
+    fn apply(&self, p: Vector2<f64>) -> Vector2<f64> {
+        self.xy + Rotation2::new(self.yaw) * p
+    }
+
+    /// This pose moved by `delta`, given in this pose's frame.
+    fn then(&self, delta: Pose2) -> Pose2 {
+        Pose2 {
+            xy: self.apply(delta.xy),
+            yaw: self.yaw + delta.yaw,
+        }
+    }
+}
+
+/// The planned kick and two-leg roll of one leg's swing.
+#[derive(Clone, Debug, PartialEq)]
+struct KickPlan {
+    /// Angular velocity about the stance feet's line at lift-off, rad/s (< 0: towards it).
+    rate_rad_per_s: f64,
+    /// Roll about that line (positive towards the swing leg) through the swing, sampled
+    /// every `KICK_PLAN_DT_SECS` from lift-off, rad.
+    roll_rad: Vec<f64>,
+}
+
+const KICK_PLAN_DT_SECS: f64 = 1e-3;
+
+/// Fraction of the swing over which the swing foot's targets move from the rolled body's
+/// frame to the level body's.
+const SWING_ROLL_RELEASE: f64 = 0.3;
+
+impl KickPlan {
+    /// The angular velocity that brings `pendulum` back from the kick to `phi0` after
+    /// `swing_secs`, with the kick's constant angular acceleration over `kick_secs` (so it
+    /// lifts off at `phi0 + rate * kick_secs / 2`). Bisection: a stronger kick returns
+    /// later, a kick past the support line never (it tips the other way).
+    fn solve(pendulum: &RollingPendulum, phi0: f64, kick_secs: f64, swing_secs: f64) -> Self {
+        let run = |rate: f64| {
+            pendulum.simulate(
+                phi0 + rate * kick_secs / 2.0,
+                rate,
+                swing_secs,
+                KICK_PLAN_DT_SECS,
+                |_| 0.0,
+            )
+        };
+        // Angle at landing minus phi0: > 0 for a kick too weak (it has fallen further).
+        let miss = |rate: f64| run(rate).phi_rad.last().copied().unwrap_or(phi0) - phi0;
+        let (mut weak, mut strong) = (0.0, -50.0);
+        if miss(weak) <= 0.0 {
+            // The centre of mass is on or past the support line: no kick is needed.
+            strong = 0.0;
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (weak + strong);
+            if miss(mid) > 0.0 {
+                weak = mid;
+            } else {
+                strong = mid;
+            }
+        }
+        let rate = 0.5 * (weak + strong);
+        let traj = run(rate);
+        Self {
+            rate_rad_per_s: rate,
+            roll_rad: traj.phi_rad.iter().map(|p| p - phi0).collect(),
+        }
+    }
+
+    /// Planned roll `t` s into the kick (constant angular acceleration from rest).
+    fn roll_in_kick(&self, t: f64, kick_secs: f64) -> f64 {
+        let t = t.clamp(0.0, kick_secs);
+        self.rate_rad_per_s * t * t / (2.0 * kick_secs)
+    }
+
+    /// Planned roll `t` s after lift-off (linear interpolation of the samples).
+    fn roll_in_swing(&self, t: f64) -> f64 {
+        let x = (t / KICK_PLAN_DT_SECS).max(0.0);
+        let k = x.floor() as usize;
+        match (self.roll_rad.get(k), self.roll_rad.get(k + 1)) {
+            (Some(a), Some(b)) => a + (b - a) * (x - k as f64),
+            (Some(a), None) => *a,
+            _ => self.roll_rad.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// A scripted gait (see the module docs). One instance per env; call
+/// [`ScriptedGait::reset`] whenever that env resets and [`ScriptedGait::act`] once per step.
 #[derive(Clone, Debug)]
-pub struct ShiftAndLift {
-    cfg: ShiftAndLiftConfig,
+pub struct ScriptedGait {
+    cfg: GaitConfig,
     model: RobotModel,
     geometry: LegGeometry,
     nominal: [f64; 3],
@@ -140,22 +477,37 @@ pub struct ShiftAndLift {
     control_dt_secs: f64,
     /// Base height above the foot centres at the nominal pose, m.
     standing_height_m: f64,
-    // Plan, in the reset frame (x, y horizontal; feet on the plane of their centres).
+    /// Where the walk task's command sits in the observation.
+    command_offset: Option<usize>,
+    /// The nominal stance's feet in the base frame (horizontal).
+    nominal_feet: [Vector2<f64>; NUM_LEGS],
+    /// Per swing leg (kick-and-swing only).
+    kicks: Option<[KickPlan; NUM_LEGS]>,
+    // The plan, in the reset frame (x, y horizontal; the foot centres on z = 0).
     feet: [Vector2<f64>; NUM_LEGS],
-    base: Vector2<f64>,
+    body: Pose2,
     height_m: f64,
+    /// Planned roll about the stance feet's line, positive towards the swing leg, rad.
+    roll_rad: f64,
+    cycle_goal: Pose2,
     phase: Phase,
     phase_secs: f64,
     leg: usize,
     order_index: usize,
-    base_from: Vector2<f64>,
-    base_to: Vector2<f64>,
+    body_from: Pose2,
+    body_to: Pose2,
     foot_from: Vector2<f64>,
+    foot_to: Vector2<f64>,
+    /// Whether this swing moves its foot (a standing command moves none).
+    stepping: bool,
+    last_repositioning: Option<Repositioning>,
+    repositioning_counts: [u64; 4],
+    unreachable_targets: u64,
 }
 
-impl ShiftAndLift {
+impl ScriptedGait {
     /// A gait for envs made with `env` (position control mode required).
-    pub fn new(env: &EnvConfig, cfg: ShiftAndLiftConfig) -> Result<Self> {
+    pub fn new(env: &EnvConfig, cfg: GaitConfig) -> Result<Self> {
         env.validate()?;
         cfg.validate()?;
         if env.motor.mode != ControlMode::Position {
@@ -169,6 +521,17 @@ impl ShiftAndLift {
         let geometry = LegGeometry::of(&env.robot);
         let nominal = env.robot.nominal_pose_rad;
         let standing_height_m = -geometry.foot_pos(nominal).z;
+        let nominal_feet = std::array::from_fn(|leg| {
+            let p = model.foot_pos_in_base(leg, nominal);
+            Vector2::new(p.x, p.y)
+        });
+        let command_offset = if cfg.follow_command {
+            ObservationLayout::for_task(env.task.kind)
+                .block("command")
+                .map(|b| b.offset)
+        } else {
+            None
+        };
         let mut g = Self {
             cfg,
             model,
@@ -177,91 +540,330 @@ impl ShiftAndLift {
             action_scale_rad: env.motor.position_action_scale_rad,
             control_dt_secs: env.sim.control_dt_secs(),
             standing_height_m,
-            feet: [Vector2::zeros(); NUM_LEGS],
-            base: Vector2::zeros(),
+            command_offset,
+            nominal_feet,
+            kicks: None,
+            feet: nominal_feet,
+            body: Pose2::IDENTITY,
             height_m: standing_height_m,
+            roll_rad: 0.0,
+            cycle_goal: Pose2::IDENTITY,
             phase: Phase::Lower,
             phase_secs: 0.0,
             leg: 0,
             order_index: 0,
-            base_from: Vector2::zeros(),
-            base_to: Vector2::zeros(),
+            body_from: Pose2::IDENTITY,
+            body_to: Pose2::IDENTITY,
             foot_from: Vector2::zeros(),
+            foot_to: Vector2::zeros(),
+            stepping: true,
+            last_repositioning: None,
+            repositioning_counts: [0; 4],
+            unreachable_targets: 0,
         };
+        if g.cfg.kick_secs > 0.0 {
+            g.kicks = Some(g.plan_kicks(env.sim.gravity_m_per_s2));
+        }
         g.reset();
         Ok(g)
     }
 
+    /// A gait by name (`shift-and-lift`, `kick-and-swing`) with its defaults.
+    pub fn by_name(env: &EnvConfig, name: &str) -> Result<Self> {
+        let kind = GaitKind::from_name(name)
+            .ok_or_else(|| Error::invalid("gait", name, "one of shift-and-lift, kick-and-swing"))?;
+        Self::new(env, GaitConfig::for_kind(kind))
+    }
+
+    /// The gait's parameters.
+    pub fn config(&self) -> &GaitConfig {
+        &self.cfg
+    }
+
+    /// Plans each leg's kick in the straight-ahead pose it swings from: lowered, level, the
+    /// platform shifted as configured, the feet in the nominal stance.
+    fn plan_kicks(&self, gravity_m_per_s2: f64) -> [KickPlan; NUM_LEGS] {
+        let height = self.standing_height_m - self.cfg.lower_m;
+        std::array::from_fn(|leg| {
+            let centroid = Vector2::zeros();
+            let stance_mid = (0..NUM_LEGS)
+                .filter(|&l| l != leg)
+                .map(|l| self.nominal_feet[l])
+                .sum::<Vector2<f64>>()
+                / 2.0;
+            let body = Pose2 {
+                xy: centroid + self.cfg.shift_fraction * (stance_mid - centroid),
+                yaw: 0.0,
+            };
+            let world_from_base = level_pose(body, height);
+            let feet = self.nominal_feet.map(|f| Point3::new(f.x, f.y, 0.0));
+            let (q, _) = self.ik(&world_from_base, &feet);
+            let (pendulum, phi0) = two_leg_stance(
+                &self.model,
+                &q,
+                leg,
+                gravity_m_per_s2,
+                &[[0.0; 3]; NUM_LINKS],
+            );
+            KickPlan::solve(&pendulum, phi0, self.cfg.kick_secs, self.cfg.swing_secs)
+        })
+    }
+
+    /// The planned angular velocity about the stance feet's line at each leg's lift-off,
+    /// rad/s (kick-and-swing; negative: towards the line); `None` without a kick.
+    pub fn planned_kick_rates_rad_per_s(&self) -> Option<[f64; NUM_LEGS]> {
+        self.kicks
+            .as_ref()
+            .map(|k| std::array::from_fn(|leg| k[leg].rate_rad_per_s))
+    }
+
     /// Restarts the plan from the reset pose (robot at the origin, nominal pose).
     pub fn reset(&mut self) {
-        for leg in 0..NUM_LEGS {
-            let p = self.model.foot_pos_in_base(leg, self.nominal);
-            self.feet[leg] = Vector2::new(p.x, p.y);
-        }
-        self.base = Vector2::zeros();
+        self.feet = self.nominal_feet;
+        self.body = Pose2::IDENTITY;
+        self.cycle_goal = Pose2::IDENTITY;
         self.height_m = self.standing_height_m;
+        self.roll_rad = 0.0;
         self.phase = Phase::Lower;
         self.phase_secs = 0.0;
         self.order_index = 0;
         self.leg = ORDER[0];
+        self.last_repositioning = None;
+        self.repositioning_counts = [0; 4];
     }
 
-    fn start_shift(&mut self) {
+    /// This cycle's body displacement (in the body frame at the cycle's start).
+    fn cycle_step(&self, obs: Option<&[f32]>) -> Pose2 {
+        let c = &self.cfg;
+        let command = self
+            .command_offset
+            .and_then(|o| obs.and_then(|obs| obs.get(o..o + 3)));
+        let (xy, yaw) = match command {
+            Some(cmd) if cmd.iter().all(|v| v.is_finite()) => {
+                let t = c.cycle_secs();
+                let xy = Vector2::new(f64::from(cmd[0]), f64::from(cmd[1])) * t;
+                (xy, f64::from(cmd[2]) * t)
+            }
+            _ => (
+                c.step_length_m * Vector2::new(c.heading_rad.cos(), c.heading_rad.sin()),
+                c.turn_step_rad,
+            ),
+        };
+        let scale = if xy.norm() > c.max_step_length_m {
+            c.max_step_length_m / xy.norm()
+        } else {
+            1.0
+        };
+        Pose2 {
+            xy: xy * scale,
+            yaw: yaw.clamp(-c.max_turn_step_rad, c.max_turn_step_rad),
+        }
+    }
+
+    fn stance_legs(&self) -> [usize; 2] {
+        let mut it = (0..NUM_LEGS).filter(|&l| l != self.leg);
+        [it.next().unwrap_or(0), it.next().unwrap_or(0)]
+    }
+
+    /// The body pose that fits the feet best: their centroid and the least-squares rotation
+    /// of the nominal footprint onto them (unwrapped near the current yaw).
+    fn fitted_body(&self) -> Pose2 {
+        let centroid = self.feet.iter().sum::<Vector2<f64>>() / NUM_LEGS as f64;
+        let rot = Rotation2::new(self.body.yaw);
+        let (mut cross, mut dot) = (0.0, 0.0);
+        for leg in 0..NUM_LEGS {
+            let n = rot * self.nominal_feet[leg];
+            let f = self.feet[leg] - centroid;
+            cross += n.perp(&f);
+            dot += n.dot(&f);
+        }
+        Pose2 {
+            xy: centroid,
+            yaw: self.body.yaw + cross.atan2(dot),
+        }
+    }
+
+    fn start_shift(&mut self, obs: Option<&[f32]>) {
         self.phase = Phase::Shift;
         self.phase_secs = 0.0;
-        self.base_from = self.base;
-        let centroid = (self.feet[0] + self.feet[1] + self.feet[2]) / 3.0;
-        let stance_mid = (0..NUM_LEGS)
-            .filter(|&l| l != self.leg)
-            .map(|l| self.feet[l])
-            .sum::<Vector2<f64>>()
-            / 2.0;
-        self.base_to = centroid + self.cfg.shift_fraction * (stance_mid - centroid);
+        self.roll_rad = 0.0;
+        if self.order_index % NUM_LEGS == 0 {
+            // A new cycle: its goal is the last one's moved by this cycle's step.
+            self.cycle_goal = self.cycle_goal.then(self.cycle_step(obs));
+        }
+        self.body_from = self.body;
+        self.foot_from = self.feet[self.leg];
+        self.foot_to = self.cycle_goal.apply(self.nominal_feet[self.leg]);
+        // A foot already where it should be (a standing command) is not lifted: the robot
+        // then stands still, recentring over its feet, instead of stepping in place.
+        self.stepping = (self.foot_to - self.foot_from).norm() >= MIN_STEP_M;
+        let fitted = self.fitted_body();
+        let [s0, s1] = self.stance_legs();
+        let stance_mid = (self.feet[s0] + self.feet[s1]) / 2.0;
+        let fraction = if self.stepping {
+            self.cfg.shift_fraction
+        } else {
+            0.0
+        };
+        self.body_to = Pose2 {
+            xy: fitted.xy + fraction * (stance_mid - fitted.xy),
+            yaw: fitted.yaw,
+        };
     }
 
-    /// Which leg swings next (or now), and the phase's name (`lower`, `shift`, `swing`).
+    fn start_swing(&mut self) {
+        self.phase = Phase::Swing;
+        self.phase_secs = 0.0;
+        let [s0, s1] = self.stance_legs();
+        self.last_repositioning =
+            Repositioning::classify([self.feet[s0], self.feet[s1]], self.foot_from, self.foot_to);
+        if let Some(r) = self.last_repositioning {
+            self.repositioning_counts[r as usize] += 1;
+        }
+    }
+
+    /// Which leg swings next (or now), and the phase's name (`lower`, `shift`, `kick`,
+    /// `swing`).
     pub fn state(&self) -> (usize, &'static str) {
         let name = match self.phase {
             Phase::Lower => "lower",
             Phase::Shift => "shift",
+            Phase::Kick => "kick",
             Phase::Swing => "swing",
         };
         (self.leg, name)
     }
 
-    /// The joint-angle targets for the plan at its current time, rad.
-    pub fn joint_targets_rad(&self) -> [f64; NUM_JOINTS] {
-        let mut lift = [0.0; NUM_LEGS];
-        if self.phase == Phase::Swing {
-            let s = (self.phase_secs / self.cfg.swing_secs).clamp(0.0, 1.0);
-            lift[self.leg] = self.cfg.lift_height_m * (std::f64::consts::PI * s).sin();
+    /// The type of the current or last swing's repositioning (`None` before the first or
+    /// for a step shorter than 1 mm).
+    pub fn last_repositioning(&self) -> Option<Repositioning> {
+        self.last_repositioning
+    }
+
+    /// How many swings since the reset were of each type, in the order A, B, C, D.
+    pub fn repositioning_counts(&self) -> [u64; 4] {
+        self.repositioning_counts
+    }
+
+    /// The planned roll of the platform about the stance feet's line now (kick and swing of
+    /// kick-and-swing; 0 otherwise), positive towards the swing leg, rad.
+    pub fn planned_roll_rad(&self) -> f64 {
+        self.roll_rad
+    }
+
+    /// The planned body pose now: level at the planned height and yaw, rolled about the
+    /// stance feet's line by `roll_rad`.
+    fn world_from_base(&self, roll_rad: f64) -> Isometry3<f64> {
+        let level = level_pose(self.body, self.height_m);
+        if roll_rad == 0.0 {
+            return level;
         }
+        let [s0, s1] = self.stance_legs();
+        let (b, c) = (self.feet[s0], self.feet[s1]);
+        let line = (c - b).normalize();
+        let mut towards_swing = Vector2::new(-line.y, line.x);
+        if towards_swing.dot(&(self.foot_from - b)) < 0.0 {
+            towards_swing = -towards_swing;
+        }
+        // Rotating by +roll about z x n moves points on the swing side (+n) down.
+        let axis = Unit::new_normalize(Vector3::z().cross(&Vector3::new(
+            towards_swing.x,
+            towards_swing.y,
+            0.0,
+        )));
+        let pivot = Vector3::new(b.x, b.y, 0.0);
+        let roll = Isometry3::from_parts(
+            Translation3::from(pivot),
+            UnitQuaternion::from_axis_angle(&axis, roll_rad),
+        ) * Translation3::from(-pivot);
+        roll * level
+    }
+
+    /// Joint angles putting the feet (reset frame) where asked with the body at
+    /// `world_from_base`.
+    /// Also returns how many legs' targets were out of reach (and clamped to it).
+    fn ik(
+        &self,
+        world_from_base: &Isometry3<f64>,
+        feet: &[Point3<f64>; NUM_LEGS],
+    ) -> ([f64; NUM_JOINTS], u64) {
+        let base_from_world = world_from_base.inverse();
         let mut q = [0.0; NUM_JOINTS];
+        let mut unreachable = 0;
         for leg in 0..NUM_LEGS {
-            let rel = self.feet[leg] - self.base;
-            let in_base = Point3::new(rel.x, rel.y, -self.height_m + lift[leg]);
+            let in_base = base_from_world * feet[leg];
             let in_mount: Vector3<f64> = (self.model.mount_in_base(leg).inverse() * in_base).coords;
-            // Out of reach (only with extreme parameters): hold the leg's last nominal angles.
-            let ql = self
-                .geometry
-                .inverse(in_mount, KneeBranch::Down, None)
-                .unwrap_or(self.nominal);
+            let ql = match self.geometry.inverse(in_mount, KneeBranch::Down, None) {
+                Ok(ql) => ql,
+                Err(_) => {
+                    unreachable += 1;
+                    self.reachable_towards(in_mount)
+                }
+            };
             q[3 * leg..3 * leg + 3].copy_from_slice(&ql);
         }
-        q
+        (q, unreachable)
+    }
+
+    /// The leg stretched (or folded) as far as it goes towards `target` (mount frame): the
+    /// nearest reachable point on the line from the pitch axis to the target.
+    fn reachable_towards(&self, target: Vector3<f64>) -> [f64; 3] {
+        let g = &self.geometry;
+        let horizontal = target.x.hypot(target.y).max(1e-9);
+        let (rho, depth) = (horizontal - g.d1, -target.z);
+        let dist = rho.hypot(depth).max(1e-9);
+        let reach = dist.clamp((g.d2 - g.d3).abs() + 1e-9, g.d2 + g.d3 - 1e-9) / dist;
+        let radial = Vector2::new(target.x, target.y) / horizontal * (g.d1 + rho * reach);
+        let clamped = Vector3::new(radial.x, radial.y, -depth * reach);
+        g.inverse(clamped, KneeBranch::Down, None)
+            .unwrap_or(self.nominal)
+    }
+
+    /// How many leg targets since construction (counted per control step and leg; the
+    /// swing leg twice while it swings) lay out of the leg's reach and were clamped
+    /// to it (a sign of a step or lift too large for the legs).
+    pub fn unreachable_targets(&self) -> u64 {
+        self.unreachable_targets
+    }
+
+    /// The joint-angle targets for the plan at its current time, rad.
+    pub fn joint_targets_rad(&self) -> [f64; NUM_JOINTS] {
+        self.targets_and_unreachable().0
+    }
+
+    fn targets_and_unreachable(&self) -> ([f64; NUM_JOINTS], u64) {
+        let mut feet = self.feet.map(|f| Point3::new(f.x, f.y, 0.0));
+        let (mut q, mut unreachable) = self.ik(&self.world_from_base(self.roll_rad), &feet);
+        if self.phase == Phase::Swing && self.stepping {
+            let s = (self.phase_secs / self.cfg.swing_secs).clamp(0.0, 1.0);
+            feet[self.leg].z = self.cfg.lift_height_m * (PI * s).sin();
+            // The swing foot leaves the planned roll behind over the first 30% of the swing
+            // and is then placed relative to the level body: the real roll lags the plan
+            // (servo lag, a weaker kick), and in the body frame the clearance does not
+            // depend on it; the foot comes down as the body rolls back to level.
+            let roll = self.roll_rad * (1.0 - min_jerk(s / SWING_ROLL_RELEASE));
+            let (swing, swing_unreachable) = self.ik(&self.world_from_base(roll), &feet);
+            unreachable += swing_unreachable;
+            let l = self.leg;
+            q[3 * l..3 * l + 3].copy_from_slice(&swing[3 * l..3 * l + 3]);
+        }
+        (q, unreachable)
     }
 
     /// The action for the next control step (position targets around the nominal pose,
-    /// scaled to [-1, 1]); advances the plan by one control period.
-    pub fn act(&mut self) -> [f32; NUM_JOINTS] {
-        self.advance(self.control_dt_secs);
-        let q = self.joint_targets_rad();
+    /// scaled to [-1, 1]); advances the plan by one control period. `obs` is the env's
+    /// current observation: the gait reads the walk command from it at the start of each
+    /// cycle (with `follow_command`); without it the configured step is used.
+    pub fn act(&mut self, obs: Option<&[f32]>) -> [f32; NUM_JOINTS] {
+        self.advance(self.control_dt_secs, obs);
+        let (q, unreachable) = self.targets_and_unreachable();
+        self.unreachable_targets += unreachable;
         std::array::from_fn(|j| {
             ((q[j] - self.nominal[j % 3]) / self.action_scale_rad).clamp(-1.0, 1.0) as f32
         })
     }
 
-    fn advance(&mut self, dt: f64) {
+    fn advance(&mut self, dt: f64, obs: Option<&[f32]>) {
         self.phase_secs += dt;
         let c = &self.cfg;
         match self.phase {
@@ -269,84 +871,262 @@ impl ShiftAndLift {
                 let s = min_jerk(self.phase_secs / c.settle_secs);
                 self.height_m = self.standing_height_m - c.lower_m * s;
                 if self.phase_secs >= c.settle_secs {
-                    self.start_shift();
+                    self.start_shift(obs);
                 }
             }
             Phase::Shift => {
                 let s = min_jerk(self.phase_secs / c.shift_secs);
-                self.base = self.base_from + (self.base_to - self.base_from) * s;
+                self.body = Pose2 {
+                    xy: self.body_from.xy + (self.body_to.xy - self.body_from.xy) * s,
+                    yaw: self.body_from.yaw + (self.body_to.yaw - self.body_from.yaw) * s,
+                };
                 if self.phase_secs >= c.shift_secs {
-                    self.phase = Phase::Swing;
-                    self.phase_secs = 0.0;
-                    self.foot_from = self.feet[self.leg];
+                    self.body = self.body_to;
+                    if self.kicks.is_some() && self.stepping {
+                        self.phase = Phase::Kick;
+                        self.phase_secs = 0.0;
+                    } else {
+                        self.start_swing();
+                    }
+                }
+            }
+            Phase::Kick => {
+                if let Some(k) = &self.kicks {
+                    self.roll_rad = k[self.leg].roll_in_kick(self.phase_secs, c.kick_secs);
+                }
+                if self.phase_secs >= c.kick_secs {
+                    self.start_swing();
                 }
             }
             Phase::Swing => {
-                let step = c.step_length_m * Vector2::new(c.heading_rad.cos(), c.heading_rad.sin());
                 let s = min_jerk(self.phase_secs / c.swing_secs);
-                self.feet[self.leg] = self.foot_from + step * s;
+                self.feet[self.leg] = self.foot_from + (self.foot_to - self.foot_from) * s;
+                if let (Some(k), true) = (&self.kicks, self.stepping) {
+                    self.roll_rad = k[self.leg].roll_in_swing(self.phase_secs);
+                }
                 if self.phase_secs >= c.swing_secs {
-                    self.feet[self.leg] = self.foot_from + step;
+                    self.feet[self.leg] = self.foot_to;
                     self.order_index = (self.order_index + 1) % ORDER.len();
                     self.leg = ORDER[self.order_index];
-                    self.start_shift();
+                    self.start_shift(obs);
                 }
             }
         }
     }
 
-    /// Planned platform speed along the heading once walking, m/s: one step per leg cycle.
+    /// Planned walking speed once under way with the configured step (no command), m/s.
     pub fn planned_speed_m_per_s(&self) -> f64 {
-        let c = &self.cfg;
-        c.step_length_m / (NUM_LEGS as f64 * (c.shift_secs + c.swing_secs))
+        self.cfg.step_length_m / self.cfg.cycle_secs()
     }
+}
+
+fn level_pose(body: Pose2, height_m: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(body.xy.x, body.xy.y, height_m),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), body.yaw),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::pendulum::small_angle_phi;
+    use crate::task::TaskKind;
+
+    fn walk_env() -> EnvConfig {
+        let mut env = EnvConfig::default();
+        env.task.kind = TaskKind::Walk;
+        env
+    }
 
     #[test]
     fn targets_start_at_the_nominal_pose_and_stay_within_the_joint_limits() {
         let env = EnvConfig::default();
-        let mut g = ShiftAndLift::new(&env, ShiftAndLiftConfig::default()).unwrap();
-        let q0 = g.joint_targets_rad();
-        for j in 0..NUM_JOINTS {
-            assert!(
-                (q0[j] - env.robot.nominal_pose_rad[j % 3]).abs() < 1e-9,
-                "joint {j}"
-            );
-        }
-        let mut seen_swing = [false; NUM_LEGS];
-        for _ in 0..500 {
-            let a = g.act();
-            assert!(a.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
-            let q = g.joint_targets_rad();
-            for (j, qj) in q.iter().enumerate() {
-                let [lo, hi] = env.robot.joint_limits.of_joint(j % 3);
+        for kind in GaitKind::ALL {
+            let mut g = ScriptedGait::new(&env, GaitConfig::for_kind(kind)).unwrap();
+            let q0 = g.joint_targets_rad();
+            for j in 0..NUM_JOINTS {
                 assert!(
-                    (lo..=hi).contains(qj),
-                    "joint {j} at {qj} outside [{lo}, {hi}]"
+                    (q0[j] - env.robot.nominal_pose_rad[j % 3]).abs() < 1e-9,
+                    "{kind:?} joint {j}"
                 );
             }
-            let (leg, phase) = g.state();
-            if phase == "swing" {
-                seen_swing[leg] = true;
+            let mut seen_swing = [false; NUM_LEGS];
+            for _ in 0..500 {
+                let a = g.act(None);
+                assert!(a.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
+                let q = g.joint_targets_rad();
+                for (j, qj) in q.iter().enumerate() {
+                    let [lo, hi] = env.robot.joint_limits.of_joint(j % 3);
+                    assert!(
+                        (lo..=hi).contains(qj),
+                        "{kind:?} joint {j} at {qj} outside [{lo}, {hi}]"
+                    );
+                }
+                let (leg, phase) = g.state();
+                if phase == "swing" {
+                    seen_swing[leg] = true;
+                }
             }
+            assert_eq!(
+                seen_swing, [true; NUM_LEGS],
+                "{kind:?}: every leg swings in 10 s"
+            );
         }
-        assert_eq!(seen_swing, [true; NUM_LEGS], "every leg swings within 10 s");
     }
 
     #[test]
     fn bad_parameters_and_modes_are_refused() {
         let env = EnvConfig::default();
-        let bad = ShiftAndLiftConfig {
+        let bad = GaitConfig {
             shift_fraction: 1.5,
             ..Default::default()
         };
-        assert!(ShiftAndLift::new(&env, bad).is_err());
+        assert!(ScriptedGait::new(&env, bad).is_err());
         let mut torque = EnvConfig::default();
         torque.motor.mode = ControlMode::Torque;
-        assert!(ShiftAndLift::new(&torque, ShiftAndLiftConfig::default()).is_err());
+        assert!(ScriptedGait::new(&torque, GaitConfig::default()).is_err());
+        assert!(ScriptedGait::by_name(&env, "moonwalk").is_err());
+        assert!(GaitConfig::from_toml_str(GaitKind::ShiftAndLift, "no_such = 1").is_err());
+        assert!(GaitConfig::from_toml_str(GaitKind::ShiftAndLift, "kind = \"hop\"").is_err());
+        assert!(GaitConfig::from_toml_str(GaitKind::ShiftAndLift, "kick_secs = -1.0").is_err());
+    }
+
+    #[test]
+    fn overrides_apply_over_the_chosen_gaits_defaults() {
+        let k = GaitConfig::from_toml_str(GaitKind::KickAndSwing, "step_length_m = 0.05").unwrap();
+        assert_eq!(k.kind, GaitKind::KickAndSwing);
+        assert_eq!(k.step_length_m, 0.05);
+        assert_eq!(k.kick_secs, GaitConfig::kick_and_swing().kick_secs);
+        let by_key =
+            GaitConfig::from_toml_str(GaitKind::ShiftAndLift, "kind = \"kick-and-swing\"").unwrap();
+        assert_eq!(by_key, GaitConfig::kick_and_swing());
+    }
+
+    #[test]
+    fn repositioning_types_follow_the_step_direction() {
+        // Stance feet on the y axis, swing foot at +x: out is A, in is D, +y is
+        // counter-clockwise about the triangle (B), -y clockwise (C).
+        let stance = [Vector2::new(0.0, -1.0), Vector2::new(0.0, 1.0)];
+        let from = Vector2::new(1.0, 0.0);
+        let class =
+            |dx: f64, dy: f64| Repositioning::classify(stance, from, from + Vector2::new(dx, dy));
+        assert_eq!(class(0.1, 0.02), Some(Repositioning::A));
+        assert_eq!(class(-0.1, 0.02), Some(Repositioning::D));
+        assert_eq!(class(0.02, 0.1), Some(Repositioning::B));
+        assert_eq!(class(0.02, -0.1), Some(Repositioning::C));
+        assert_eq!(class(0.0, 0.0005), None);
+    }
+
+    /// Runs `cycles` full cycles open loop and returns the counts of each type.
+    fn counts_after(cfg: GaitConfig, cycles: usize, obs: Option<&[f32]>) -> [u64; 4] {
+        let env = walk_env();
+        let mut g = ScriptedGait::new(&env, cfg).unwrap();
+        let steps = ((g.cfg.settle_secs + cycles as f64 * g.cfg.cycle_secs()) / g.control_dt_secs)
+            .ceil() as usize;
+        for _ in 0..steps {
+            g.act(obs);
+        }
+        g.repositioning_counts()
+    }
+
+    #[test]
+    fn walks_compose_the_repositioning_types() {
+        let [a, b, c, d] = counts_after(GaitConfig::default(), 2, None);
+        // Straight ahead: leg a steps out (A), b and c along their support lines (C, B).
+        assert_eq!((a, b, c, d), (2, 2, 2, 0));
+        let back = GaitConfig {
+            heading_rad: PI,
+            ..Default::default()
+        };
+        let [a, b, c, d] = counts_after(back, 2, None);
+        // Backwards: a steps between b and c (D), b and c along their lines (B, C).
+        assert_eq!((a, b, c, d), (0, 2, 2, 2));
+        let turn = GaitConfig {
+            step_length_m: 0.0,
+            turn_step_rad: 0.2,
+            ..Default::default()
+        };
+        let [a, b, c, d] = counts_after(turn, 2, None);
+        assert_eq!(
+            (a, b, c, d),
+            (0, 6, 0, 0),
+            "turning left: every foot counter-clockwise"
+        );
+    }
+
+    #[test]
+    fn the_walk_command_sets_the_step() {
+        let env = walk_env();
+        let layout = ObservationLayout::for_task(TaskKind::Walk);
+        let off = layout.block("command").unwrap().offset;
+        let mut obs = vec![0.0f32; layout.dim];
+        // Turning right on the spot at 0.1 rad/s: clockwise footsteps only.
+        obs[off + 2] = -0.1;
+        let [a, b, c, d] = counts_after(GaitConfig::default(), 2, Some(&obs));
+        assert_eq!((a, b, c, d), (0, 0, 6, 0));
+        // A fast forward command is clamped to the largest step.
+        obs[off] = 1.0;
+        obs[off + 2] = 0.0;
+        let g = ScriptedGait::new(&env, GaitConfig::default()).unwrap();
+        let step = g.cycle_step(Some(&obs));
+        assert!((step.xy.norm() - g.cfg.max_step_length_m).abs() < 1e-12);
+        // follow_command off: the configured step.
+        let fixed = ScriptedGait::new(
+            &env,
+            GaitConfig {
+                follow_command: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!((fixed.cycle_step(Some(&obs)).xy.x - 0.06).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_kick_returns_the_pendulum_to_its_stance_angle_at_touchdown() {
+        let g = ScriptedGait::new(&EnvConfig::default(), GaitConfig::kick_and_swing()).unwrap();
+        let rates = g.planned_kick_rates_rad_per_s().unwrap();
+        let kicks = g.kicks.as_ref().unwrap();
+        for leg in 0..NUM_LEGS {
+            let k = &kicks[leg];
+            assert!(
+                rates[leg] < 0.0,
+                "leg {leg}: the kick rolls towards the support line"
+            );
+            let end = *k.roll_rad.last().unwrap();
+            // Bisection to 2^-60 of the bracket; what is left is the 1 ms sampling.
+            assert!(end.abs() < 1e-6, "leg {leg}: roll at touchdown {end}");
+            // It rises, stops short of the support line, and falls back.
+            let peak = k.roll_rad.iter().copied().fold(f64::INFINITY, f64::min);
+            assert!(peak < k.roll_rad[0]);
+        }
+        // The legs are symmetric: the same kick for each.
+        assert!((rates[0] - rates[1]).abs() < 1e-6 * rates[0].abs());
+    }
+
+    #[test]
+    fn the_kick_agrees_with_the_small_angle_solution_for_small_angles() {
+        // Eq. 3.96 for a point mass: returning to phi0 after T needs
+        // phi'0 = -w phi0 tanh(w T / 2), w = sqrt(g / d). At phi0 = 0.01 rad the
+        // linearisation is good to ~1e-4 relative (sin x ~ x); with no kick phase.
+        let p = RollingPendulum {
+            mass_kg: 1.0,
+            gravity_m_per_s2: 9.81,
+            com_distance_m: 0.3,
+            foot_radius_m: 0.0,
+            inertia_com_kg_m2: 0.0,
+        };
+        let (phi0, t) = (0.01, 0.3);
+        let k = KickPlan::solve(&p, phi0, 0.0, t);
+        let w = (9.81f64 / 0.3).sqrt();
+        let expect = -w * phi0 * (w * t / 2.0).tanh();
+        assert!(
+            (k.rate_rad_per_s / expect - 1.0).abs() < 1e-3,
+            "{} vs {expect}",
+            k.rate_rad_per_s
+        );
+        let back = small_angle_phi(phi0, expect, 9.81, 0.3, t);
+        assert!((back - phi0).abs() < 1e-12);
     }
 }

@@ -96,3 +96,8 @@ def test_figures_command(tmp_path) -> None:
     md = summary["mass_distribution"]
     # Heavier legs, lighter platform: less torque to hold the stance.
     assert md["max_holding_torque_nm"][0] > md["max_holding_torque_nm"][-1]
+    # The gait study ran both gaits at every share; near the prototype's share (52%) both walk.
+    assert set(md["gaits"]) == {"shift-and-lift", "kick-and-swing"}
+    for rows in md["gaits"].values():
+        assert len(rows) == len(md["gait_leg_fraction"])
+        assert not rows[-1]["fell"] and rows[-1]["distance_m"] > 0.2, rows[-1]

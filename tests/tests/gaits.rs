@@ -1,11 +1,20 @@
-//! The scripted shift-and-lift gait walks on both physics engines, and the two engines agree
-//! on how far it gets (issue 5's sim-to-sim check with a scripted gait).
+//! The scripted gaits walk on both physics engines, and the two engines agree on how far
+//! they get (issue 5's sim-to-sim check with a scripted gait).
 
-use tripod_env::gait::{ShiftAndLift, ShiftAndLiftConfig};
+use tripod_env::gait::{GaitConfig, GaitKind, ScriptedGait};
 use tripod_env::{Backend, EnvConfig, TaskKind, TripodEnv};
 use tripod_tests::BACKENDS;
 
 const SECS: f64 = 10.0;
+
+/// The gait's defaults with a fixed step: the walk task samples a command per episode, and
+/// these tests compare engines on one plan.
+fn fixed_step(kind: GaitKind) -> GaitConfig {
+    GaitConfig {
+        follow_command: false,
+        ..GaitConfig::for_kind(kind)
+    }
+}
 
 struct Walk {
     x_m: f64,
@@ -14,12 +23,12 @@ struct Walk {
     fell: bool,
 }
 
-fn walk(backend: Backend, seed: u64) -> Walk {
+fn walk(backend: Backend, kind: GaitKind, seed: u64) -> Walk {
     let mut cfg = EnvConfig::default();
     cfg.sim.backend = backend;
     cfg.task.kind = TaskKind::Walk;
     cfg.task.max_episode_steps = 100_000;
-    let mut gait = ShiftAndLift::new(&cfg, ShiftAndLiftConfig::default()).unwrap();
+    let mut gait = ScriptedGait::new(&cfg, fixed_step(kind)).unwrap();
     let steps = (SECS / cfg.sim.control_dt_secs()).round() as usize;
     let mut env = TripodEnv::new(cfg).unwrap();
     let mut obs = vec![0.0; env.observation_dim()];
@@ -28,7 +37,9 @@ fn walk(backend: Backend, seed: u64) -> Walk {
     gait.reset();
     let mut max_tilt: f64 = 0.0;
     for _ in 0..steps {
-        let out = env.step(&gait.act(), &mut obs, &mut terms).unwrap();
+        let out = env
+            .step(&gait.act(Some(&obs)), &mut obs, &mut terms)
+            .unwrap();
         if let Some(s) = env.state() {
             max_tilt = max_tilt.max(s.tilt_rad());
         }
@@ -51,26 +62,25 @@ fn walk(backend: Backend, seed: u64) -> Walk {
     }
 }
 
-#[test]
-fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
-    let planned = ShiftAndLift::new(&EnvConfig::default(), ShiftAndLiftConfig::default())
+fn walks_forward_without_falling_on_both_engines(kind: GaitKind) {
+    let planned = ScriptedGait::new(&EnvConfig::default(), fixed_step(kind))
         .unwrap()
         .planned_speed_m_per_s()
         * (SECS - 0.5);
     let mut x = Vec::new();
     for backend in BACKENDS {
         for seed in [0, 1, 2] {
-            let w = walk(backend, seed);
+            let w = walk(backend, kind, seed);
             println!(
-                "{backend:?} seed {seed}: x {:.3} m, y {:.3} m (planned x {planned:.3}), max tilt {:.3} rad, fell {}",
+                "{kind:?} {backend:?} seed {seed}: x {:.3} m, y {:.3} m (planned x {planned:.3}), max tilt {:.3} rad, fell {}",
                 w.x_m, w.y_m, w.max_tilt_rad, w.fell
             );
-            assert!(!w.fell, "{backend:?} seed {seed} fell");
+            assert!(!w.fell, "{kind:?} {backend:?} seed {seed} fell");
             // Open loop on a real contact model: feet slip and lag, so the robot covers less
             // than the plan, but at least half of it, in the planned direction.
             assert!(
                 w.x_m > 0.5 * planned,
-                "{backend:?} seed {seed}: only {:.3} m",
+                "{kind:?} {backend:?} seed {seed}: only {:.3} m",
                 w.x_m
             );
             x.push((backend, w.x_m, w.x_m.hypot(w.y_m)));
@@ -89,20 +99,31 @@ fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
         mean(Backend::Rapier, |e| e.2),
     );
     println!(
-        "mean over {SECS} s: forward reduced {r:.3} m, rapier {p:.3} m (ratio {:.3}); distance reduced {rn:.3} m, rapier {pn:.3} m (ratio {:.3})",
+        "{kind:?} mean over {SECS} s: forward reduced {r:.3} m, rapier {p:.3} m (ratio {:.3}); distance reduced {rn:.3} m, rapier {pn:.3} m (ratio {:.3})",
         p / r,
         pn / rn
     );
     // Issue 5: the engines agree on a scripted gait's displacement over 10 s within 10%.
     // They differ in friction (rapier's is 8-15% weaker than Coulomb, see
     // physics_validation) and where rotor inertia sits, so feet slip differently; 10% is the
-    // issue's bound; the measured gap is about 1.3%.
+    // issue's bound.
     assert!(
         (p / r - 1.0).abs() < 0.10,
-        "forward: reduced {r:.3} m, rapier {p:.3} m"
+        "{kind:?} forward: reduced {r:.3} m, rapier {p:.3} m"
     );
     assert!(
         (pn / rn - 1.0).abs() < 0.10,
-        "distance: reduced {rn:.3} m, rapier {pn:.3} m"
+        "{kind:?} distance: reduced {rn:.3} m, rapier {pn:.3} m"
     );
+}
+
+#[test]
+fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
+    // Measured engine gap: about 1.3%.
+    walks_forward_without_falling_on_both_engines(GaitKind::ShiftAndLift);
+}
+
+#[test]
+fn kick_and_swing_walks_forward_without_falling_on_both_engines() {
+    walks_forward_without_falling_on_both_engines(GaitKind::KickAndSwing);
 }

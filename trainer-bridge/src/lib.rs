@@ -26,7 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     datasets::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
-    m.add_class::<gait::NativeShiftAndLift>()?;
+    m.add_class::<gait::NativeGait>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
     Ok(())
 }

@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use tripod_datasets::{
     read_recording, recover, replay_episode, Compression, Recorder, RecorderOptions, WriterOptions,
 };
-use tripod_env::gait::{ShiftAndLift, ShiftAndLiftConfig};
+use tripod_env::gait::{GaitConfig, GaitKind, ScriptedGait};
 use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
 
 #[derive(Parser)]
@@ -48,8 +48,20 @@ enum Policy {
     /// All-zero actions: position targets at the nominal pose.
     Zero,
     /// The scripted shift-and-lift walking gait (`tripod_env::gait`), one per env, restarted
-    /// at every reset.
+    /// at every reset; it tracks the walk task's command.
     ShiftAndLift,
+    /// The scripted kick-and-swing walking gait, as shift-and-lift.
+    KickAndSwing,
+}
+
+impl Policy {
+    fn gait(self) -> Option<GaitKind> {
+        match self {
+            Policy::ShiftAndLift => Some(GaitKind::ShiftAndLift),
+            Policy::KickAndSwing => Some(GaitKind::KickAndSwing),
+            Policy::Random | Policy::Zero => None,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -294,14 +306,15 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
     let policy_name = match a.policy {
         Policy::Random => format!("random(seed={})", a.seed),
         Policy::Zero => "zero".to_string(),
-        Policy::ShiftAndLift => "shift-and-lift".to_string(),
+        Policy::ShiftAndLift => GaitKind::ShiftAndLift.name().to_string(),
+        Policy::KickAndSwing => GaitKind::KickAndSwing.name().to_string(),
     };
-    let mut gaits = match a.policy {
-        Policy::ShiftAndLift => {
-            let g = ShiftAndLift::new(vec.env(0).config(), ShiftAndLiftConfig::default())?;
+    let mut gaits = match a.policy.gait() {
+        Some(kind) => {
+            let g = ScriptedGait::new(vec.env(0).config(), GaitConfig::for_kind(kind))?;
             vec![g; a.envs]
         }
-        _ => Vec::new(),
+        None => Vec::new(),
     };
     let writer = WriterOptions::new()
         .compression(a.compression)
@@ -343,9 +356,15 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
                     *x = rng.random_range(-1.0..=1.0);
                 }
             }
-            Policy::ShiftAndLift => {
-                for (g, row) in gaits.iter_mut().zip(actions.chunks_mut(NUM_JOINTS)) {
-                    row.copy_from_slice(&g.act());
+            Policy::ShiftAndLift | Policy::KickAndSwing => {
+                let obs = &vec.buffers().observations;
+                let dim = obs.len() / a.envs;
+                for ((g, row), o) in gaits
+                    .iter_mut()
+                    .zip(actions.chunks_mut(NUM_JOINTS))
+                    .zip(obs.chunks(dim))
+                {
+                    row.copy_from_slice(&g.act(Some(o)));
                 }
             }
             Policy::Zero => {}

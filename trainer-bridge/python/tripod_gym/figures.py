@@ -1,6 +1,8 @@
 """``python -m tripod_gym figures --out DIR``: the counterparts of the thesis's figs. 4.1-4.10
 from our analytic models (``tripod_gym.analysis``), for the robot as configured, plus a
-mass-distribution study.
+mass-distribution study: how the legs' share of the mass changes the largest holding torque,
+the two-leg tipping time and the scripted gaits' distance and falls in 10 s (simulated on
+the reduced engine, :func:`tripod_gym.gaits.gait_trial`).
 
 The thesis's own parameter sets are not geometrically closed (its support-triangle heights
 do not follow from its leg lengths) and it prints neither its force profile nor its timing,
@@ -23,6 +25,7 @@ import numpy as np
 
 from . import analysis
 from .config import build_config
+from .gaits import GAITS, gait_trial
 
 POSES = {"set 1": (math.pi / 6, math.pi / 3), "set 2": (math.pi / 3, math.pi / 3)}
 
@@ -180,7 +183,16 @@ def figures(out: Path, **config: Any) -> list[Path]:
         kw["robot_platform_mass_kg"] = total * (1 - f)
         torque.append(float(np.abs(analysis.stance_statics(**kw, **config)["joint_torque_nm"]).max()))
         tip_time.append(analysis.two_leg_tipping(0, [math.radians(10)], **kw, **config)["tip_times_secs"][0])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    # The scripted gaits' success over the same masses: 10 s on the reduced engine.
+    gait_fractions = fractions[::2]
+    trials: dict[str, list[dict[str, Any]]] = {name: [] for name in GAITS}
+    for f in gait_fractions:
+        s = f / (leg_now / total)
+        kw = {f"robot_{k}_mass_kg": cfg[k]["mass_kg"] * s for k in ("hip", "thigh", "shank")}
+        kw["robot_platform_mass_kg"] = total * (1 - f)
+        for name in GAITS:
+            trials[name].append(gait_trial(name, 10.0, **kw, **config))
+    fig, (ax, ax3) = plt.subplots(1, 2, figsize=(11, 3.8))
     ax.plot(fractions * 100, torque, "o-", color="tab:red", label="largest holding torque")
     ax.set(xlabel="legs' share of the total mass [%]", ylabel="torque [N m]",
            title=f"Mass distribution ({total:.2f} kg in all)")
@@ -190,10 +202,26 @@ def figures(out: Path, **config: Any) -> list[Path]:
     ax.legend(loc="upper left", fontsize=8)
     ax2.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
+    for (name, rows), style in zip(trials.items(), ("o-", "s--")):
+        d = np.array([r["distance_m"] for r in rows])
+        fell = np.array([r["fell"] for r in rows])
+        ax3.plot(gait_fractions * 100, d, style, label=f"{name}")
+        if fell.any():
+            ax3.plot(gait_fractions[fell] * 100, d[fell], "kx", ms=9)
+    ax3.plot([], [], "kx", label="fell")
+    ax3.set(xlabel="legs' share of the total mass [%]", ylabel="distance in 10 s [m]",
+            title="Scripted gaits vs mass distribution (reduced engine)")
+    ax3.legend(fontsize=8)
+    ax3.grid(alpha=0.3)
     save(fig, "mass_distribution")
-    summary["mass_distribution"] = {"leg_fraction": fractions.round(3).tolist(),
-                                    "max_holding_torque_nm": np.round(torque, 4).tolist(),
-                                    "tip_time_10deg_secs": np.round(tip_time, 4).tolist()}
+    summary["mass_distribution"] = {
+        "leg_fraction": fractions.round(3).tolist(),
+        "max_holding_torque_nm": np.round(torque, 4).tolist(),
+        "tip_time_10deg_secs": np.round(tip_time, 4).tolist(),
+        "gait_leg_fraction": gait_fractions.round(3).tolist(),
+        "gaits": {name: [{k: r[k] for k in ("distance_m", "speed_m_per_s", "max_tilt_rad", "fell")}
+                         for r in rows] for name, rows in trials.items()},
+    }
     (out / "figures.json").write_text(json.dumps(summary, indent=2))
     return written
 

@@ -4,7 +4,7 @@ Runs a policy in ``--envs`` envs stepped together until ``--episodes`` episodes 
 recording every one to MCAP shards in ``--out`` (``rollout-00000.mcap``, ...; split with
 ``--shard-episodes`` or ``--shard-mb``). Policies: a run folder of ``python -m tripod_gym
 train`` (its ``policy.npz``, run in numpy, with the run's config), ``random`` (seeded uniform
-actions), ``zero`` (hold the nominal pose) or a scripted gait (``shift-and-lift``). A progress bar shows episodes, env steps/s and
+actions), ``zero`` (hold the nominal pose) or a scripted gait (``shift-and-lift``, ``kick-and-swing``). A progress bar shows episodes, env steps/s and
 MB written; a summary ends the run. Ctrl-C or SIGTERM finishes the files properly (summary
 and index written) and exits with status 130.
 
@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .gaits import GAITS, ShiftAndLift, make_gait
+from .gaits import GAITS, ScriptedGait, make_gait
 from .sim2sim import npz_policy
 from .vector import TripodVectorEnv
 
@@ -38,7 +38,7 @@ def run_config(policy: str) -> str | None:
 
 
 def make_policy(policy: str, venv: TripodVectorEnv,
-                seed: int) -> tuple[Callable[[np.ndarray], np.ndarray], list[ShiftAndLift] | None]:
+                seed: int) -> tuple[Callable[[np.ndarray], np.ndarray], list[ScriptedGait] | None]:
     """The batched policy for `venv`, and, for a scripted gait, the gaits (one per env, to
     restart whenever their env resets)."""
     n = venv.num_envs
@@ -52,7 +52,7 @@ def make_policy(policy: str, venv: TripodVectorEnv,
         return (lambda obs: np.zeros((n, 9), np.float32)), None
     if policy in GAITS:
         gaits = [make_gait(policy, venv.config_toml) for _ in range(n)]
-        return (lambda obs: np.stack([g.act() for g in gaits])), gaits
+        return (lambda obs: np.stack([g.act(o) for g, o in zip(gaits, obs)])), gaits
     raise SystemExit(f"--policy {policy!r}: a run folder, 'random', 'zero' or one of {sorted(GAITS)}")
 
 
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--task", choices=["stand", "walk", "lift-leg"], default=None,
                    help="default: the run's task for a run folder, else walk")
     p.add_argument("--policy", default="random",
-                   help="a run folder, 'random', 'zero' or a scripted gait ('shift-and-lift')")
+                   help="a run folder, 'random', 'zero' or a scripted gait ('shift-and-lift', 'kick-and-swing')")
     p.add_argument("--envs", type=int, default=64)
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--out", type=Path, required=True, help="output directory of MCAP shards")

@@ -9,7 +9,7 @@ horizontal displacement, and when the platforms first drift 1 cm apart.
 
 Policies: a run folder (its ``policy.npz``, run in numpy), ``zero`` (hold the nominal pose),
 ``random`` (seeded uniform actions, identical on both engines) or a scripted gait
-(``shift-and-lift``, :mod:`tripod_gym.gaits`).
+(``shift-and-lift``, ``kick-and-swing``, :mod:`tripod_gym.gaits`).
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m tripod_gym sim2sim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero', 'random' or a scripted gait ('shift-and-lift') (default: zero)")
+    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero', 'random' or a scripted gait ('shift-and-lift', 'kick-and-swing') (default: zero)")
     ap.add_argument("--task", default="walk", choices=["stand", "walk", "lift-leg"])
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
