@@ -175,7 +175,9 @@ impl Repositioning {
     }
 }
 
-/// Parameters of a [`ScriptedGait`]. Defaults depend on the gait: [`GaitConfig::for_kind`]
+/// Parameters of a [`ScriptedGait`]. `kind` names the gait and picks the defaults; what
+/// runs follows the fields (a `kick_secs` > 0 kicks whatever the kind). Defaults depend on
+/// the gait: [`GaitConfig::for_kind`]
 /// (the `(default: X)` below are shift-and-lift's; kick-and-swing's differ where noted);
 /// [`GaitConfig::from_toml_str`] applies overrides over the chosen gait's defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -340,7 +342,8 @@ impl GaitConfig {
         self.shift_secs + self.kick_secs + self.swing_secs
     }
 
-    /// Duration of a cycle (every leg once), s.
+    /// Duration of a cycle (every leg once) as configured, s (see
+    /// [`ScriptedGait::cycle_secs`] for the executed one).
     pub fn cycle_secs(&self) -> f64 {
         NUM_LEGS as f64 * self.leg_period_secs()
     }
@@ -428,8 +431,12 @@ impl KickPlan {
         let miss = |rate: f64| run(rate).phi_rad.last().copied().unwrap_or(phi0) - phi0;
         let (mut weak, mut strong) = (0.0, -50.0);
         if miss(weak) <= 0.0 {
-            // The centre of mass is on or past the support line: no kick is needed.
+            // It does not fall back within the swing without a kick: none is needed.
             strong = 0.0;
+        } else if miss(strong) > 0.0 {
+            // Even a 50 rad/s kick does not bring it back in time (a swing far too long
+            // for this pendulum): plan the strongest, the best there is.
+            weak = strong;
         }
         for _ in 0..60 {
             let mid = 0.5 * (weak + strong);
@@ -585,14 +592,14 @@ impl ScriptedGait {
     fn plan_kicks(&self, gravity_m_per_s2: f64) -> [KickPlan; NUM_LEGS] {
         let height = self.standing_height_m - self.cfg.lower_m;
         std::array::from_fn(|leg| {
-            let centroid = Vector2::zeros();
+            let nominal_centroid = centroid(&self.nominal_feet);
             let stance_mid = (0..NUM_LEGS)
                 .filter(|&l| l != leg)
                 .map(|l| self.nominal_feet[l])
                 .sum::<Vector2<f64>>()
                 / 2.0;
             let body = Pose2 {
-                xy: centroid + self.cfg.shift_fraction * (stance_mid - centroid),
+                xy: self.cfg.shift_fraction * (stance_mid - nominal_centroid),
                 yaw: 0.0,
             };
             let world_from_base = level_pose(body, height);
@@ -640,9 +647,18 @@ impl ScriptedGait {
             .and_then(|o| obs.and_then(|obs| obs.get(o..o + 3)));
         let (xy, yaw) = match command {
             Some(cmd) if cmd.iter().all(|v| v.is_finite()) => {
-                let t = c.cycle_secs();
-                let xy = Vector2::new(f64::from(cmd[0]), f64::from(cmd[1])) * t;
-                (xy, f64::from(cmd[2]) * t)
+                // Constant body-frame velocity v and yaw rate w over the cycle T: the body
+                // moves along an arc, whose chord is v T sinc(w T / 2) turned by w T / 2.
+                let t = self.cycle_secs();
+                let yaw = f64::from(cmd[2]) * t;
+                let half = 0.5 * yaw;
+                let sinc = if half.abs() < 1e-9 {
+                    1.0
+                } else {
+                    half.sin() / half
+                };
+                let v = Vector2::new(f64::from(cmd[0]), f64::from(cmd[1]));
+                (Rotation2::new(half) * v * (t * sinc), yaw)
             }
             _ => (
                 c.step_length_m * Vector2::new(c.heading_rad.cos(), c.heading_rad.sin()),
@@ -668,18 +684,21 @@ impl ScriptedGait {
     /// The body pose that fits the feet best: their centroid and the least-squares rotation
     /// of the nominal footprint onto them (unwrapped near the current yaw).
     fn fitted_body(&self) -> Pose2 {
-        let centroid = self.feet.iter().sum::<Vector2<f64>>() / NUM_LEGS as f64;
+        let feet_centroid = centroid(&self.feet);
+        let nominal_centroid = centroid(&self.nominal_feet);
         let rot = Rotation2::new(self.body.yaw);
         let (mut cross, mut dot) = (0.0, 0.0);
         for leg in 0..NUM_LEGS {
-            let n = rot * self.nominal_feet[leg];
-            let f = self.feet[leg] - centroid;
+            let n = rot * (self.nominal_feet[leg] - nominal_centroid);
+            let f = self.feet[leg] - feet_centroid;
             cross += n.perp(&f);
             dot += n.dot(&f);
         }
+        let yaw = self.body.yaw + cross.atan2(dot);
+        // The footprint need not be centred on the base (mount angles are configurable).
         Pose2 {
-            xy: centroid,
-            yaw: self.body.yaw + cross.atan2(dot),
+            xy: feet_centroid - Rotation2::new(yaw) * nominal_centroid,
+            yaw,
         }
     }
 
@@ -706,7 +725,7 @@ impl ScriptedGait {
             0.0
         };
         self.body_to = Pose2 {
-            xy: fitted.xy + fraction * (stance_mid - fitted.xy),
+            xy: fitted.xy + fraction * (stance_mid - centroid(&self.feet)),
             yaw: fitted.yaw,
         };
     }
@@ -780,29 +799,36 @@ impl ScriptedGait {
     }
 
     /// Joint angles putting the feet (reset frame) where asked with the body at
-    /// `world_from_base`.
-    /// Also returns how many legs' targets were out of reach (and clamped to it).
+    /// `world_from_base`, and how many legs' targets were out of reach (clamped to it).
     fn ik(
         &self,
         world_from_base: &Isometry3<f64>,
         feet: &[Point3<f64>; NUM_LEGS],
     ) -> ([f64; NUM_JOINTS], u64) {
-        let base_from_world = world_from_base.inverse();
         let mut q = [0.0; NUM_JOINTS];
         let mut unreachable = 0;
         for leg in 0..NUM_LEGS {
-            let in_base = base_from_world * feet[leg];
-            let in_mount: Vector3<f64> = (self.model.mount_in_base(leg).inverse() * in_base).coords;
-            let ql = match self.geometry.inverse(in_mount, KneeBranch::Down, None) {
-                Ok(ql) => ql,
-                Err(_) => {
-                    unreachable += 1;
-                    self.reachable_towards(in_mount)
-                }
-            };
+            let (ql, reached) = self.ik_leg(world_from_base, leg, &feet[leg]);
+            unreachable += u64::from(!reached);
             q[3 * leg..3 * leg + 3].copy_from_slice(&ql);
         }
         (q, unreachable)
+    }
+
+    /// One leg's joint angles for its foot at `foot` (reset frame), and whether the target
+    /// was within reach (else the leg is stretched towards it).
+    fn ik_leg(
+        &self,
+        world_from_base: &Isometry3<f64>,
+        leg: usize,
+        foot: &Point3<f64>,
+    ) -> ([f64; 3], bool) {
+        let in_base = world_from_base.inverse_transform_point(foot);
+        let in_mount: Vector3<f64> = (self.model.mount_in_base(leg).inverse() * in_base).coords;
+        match self.geometry.inverse(in_mount, KneeBranch::Down, None) {
+            Ok(ql) => (ql, true),
+            Err(_) => (self.reachable_towards(in_mount), false),
+        }
     }
 
     /// The leg stretched (or folded) as far as it goes towards `target` (mount frame): the
@@ -819,8 +845,8 @@ impl ScriptedGait {
             .unwrap_or(self.nominal)
     }
 
-    /// How many leg targets since construction (counted per control step and leg; the
-    /// swing leg twice while it swings) lay out of the leg's reach and were clamped
+    /// How many leg targets since construction (counted per control step and leg) lay out
+    /// of the leg's reach and were clamped
     /// to it (a sign of a step or lift too large for the legs).
     pub fn unreachable_targets(&self) -> u64 {
         self.unreachable_targets
@@ -833,7 +859,8 @@ impl ScriptedGait {
 
     fn targets_and_unreachable(&self) -> ([f64; NUM_JOINTS], u64) {
         let mut feet = self.feet.map(|f| Point3::new(f.x, f.y, 0.0));
-        let (mut q, mut unreachable) = self.ik(&self.world_from_base(self.roll_rad), &feet);
+        let body = self.world_from_base(self.roll_rad);
+        let mut swing_body = body;
         if self.phase == Phase::Swing && self.stepping {
             let s = (self.phase_secs / self.cfg.swing_secs).clamp(0.0, 1.0);
             feet[self.leg].z = self.cfg.lift_height_m * (PI * s).sin();
@@ -841,11 +868,16 @@ impl ScriptedGait {
             // and is then placed relative to the level body: the real roll lags the plan
             // (servo lag, a weaker kick), and in the body frame the clearance does not
             // depend on it; the foot comes down as the body rolls back to level.
-            let roll = self.roll_rad * (1.0 - min_jerk(s / SWING_ROLL_RELEASE));
-            let (swing, swing_unreachable) = self.ik(&self.world_from_base(roll), &feet);
-            unreachable += swing_unreachable;
-            let l = self.leg;
-            q[3 * l..3 * l + 3].copy_from_slice(&swing[3 * l..3 * l + 3]);
+            swing_body =
+                self.world_from_base(self.roll_rad * (1.0 - min_jerk(s / SWING_ROLL_RELEASE)));
+        }
+        let mut q = [0.0; NUM_JOINTS];
+        let mut unreachable = 0;
+        for leg in 0..NUM_LEGS {
+            let pose = if leg == self.leg { &swing_body } else { &body };
+            let (ql, reached) = self.ik_leg(pose, leg, &feet[leg]);
+            unreachable += u64::from(!reached);
+            q[3 * leg..3 * leg + 3].copy_from_slice(&ql);
         }
         (q, unreachable)
     }
@@ -916,8 +948,41 @@ impl ScriptedGait {
 
     /// Planned walking speed once under way with the configured step (no command), m/s.
     pub fn planned_speed_m_per_s(&self) -> f64 {
-        self.cfg.step_length_m / self.cfg.cycle_secs()
+        self.cfg.step_length_m / self.cycle_secs()
     }
+
+    /// Duration of a cycle as executed, s: each phase lasts whole control periods, the
+    /// first at which its clock reaches its configured duration (so a 0.25 s swing at 50 Hz
+    /// takes 0.26 s); the walk command is scaled by this.
+    pub fn cycle_secs(&self) -> f64 {
+        let c = &self.cfg;
+        let kick = if c.kick_secs > 0.0 {
+            self.phase_duration_secs(c.kick_secs)
+        } else {
+            0.0
+        };
+        NUM_LEGS as f64
+            * (self.phase_duration_secs(c.shift_secs)
+                + kick
+                + self.phase_duration_secs(c.swing_secs))
+    }
+
+    /// How long a phase of `secs` runs: the clock advanced exactly as in `advance`.
+    fn phase_duration_secs(&self, secs: f64) -> f64 {
+        let mut clock = 0.0;
+        let mut steps = 0u32;
+        loop {
+            clock += self.control_dt_secs;
+            steps += 1;
+            if clock >= secs {
+                return f64::from(steps) * self.control_dt_secs;
+            }
+        }
+    }
+}
+
+fn centroid(points: &[Vector2<f64>; NUM_LEGS]) -> Vector2<f64> {
+    points.iter().sum::<Vector2<f64>>() / NUM_LEGS as f64
 }
 
 fn level_pose(body: Pose2, height_m: f64) -> Isometry3<f64> {
@@ -1022,7 +1087,7 @@ mod tests {
     fn counts_after(cfg: GaitConfig, cycles: usize, obs: Option<&[f32]>) -> [u64; 4] {
         let env = walk_env();
         let mut g = ScriptedGait::new(&env, cfg).unwrap();
-        let steps = ((g.cfg.settle_secs + cycles as f64 * g.cfg.cycle_secs()) / g.control_dt_secs)
+        let steps = ((g.cfg.settle_secs + cycles as f64 * g.cycle_secs()) / g.control_dt_secs)
             .ceil() as usize;
         for _ in 0..steps {
             g.act(obs);

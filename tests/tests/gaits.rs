@@ -119,11 +119,12 @@ fn walks_forward_without_falling_on_both_engines(kind: GaitKind) {
 
 #[test]
 fn shift_and_lift_walks_forward_without_falling_on_both_engines() {
-    // Measured engine gap: about 1.3%.
+    // Measured engine gap: about 2%.
     walks_forward_without_falling_on_both_engines(GaitKind::ShiftAndLift);
 }
 
 #[test]
 fn kick_and_swing_walks_forward_without_falling_on_both_engines() {
+    // Measured engine gap: about 9% (a dynamic gait feels the engines' friction more).
     walks_forward_without_falling_on_both_engines(GaitKind::KickAndSwing);
 }

@@ -107,7 +107,7 @@ impl NativeGait {
         self.inner.state()
     }
 
-    /// Swings since the reset by repositioning type: {"A": n, "B": n, "C": n, "D": n}.
+    /// Swings since the reset by repositioning type: [("A", n), ("B", n), ("C", n), ("D", n)].
     #[getter]
     fn repositioning_counts(&self) -> Vec<(&'static str, u64)> {
         Repositioning::ALL

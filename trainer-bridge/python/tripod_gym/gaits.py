@@ -21,7 +21,7 @@ Measured on the default robot with a fixed step, 10 s, seeds 0-2 (``tests/tests/
 ============== ============ ============= ========== ========= ======
 gait           reduced (m)  rapier (m)    sideways   peak tilt falls
 ============== ============ ============= ========== ========= ======
-shift-and-lift 0.48         0.48          0.09 m     0.13 rad  0
+shift-and-lift 0.53         0.52          0.09 m     0.14 rad  0
 kick-and-swing 0.32         0.35          0.05 m     0.09 rad  0
 ============== ============ ============= ========== ========= ======
 
@@ -40,22 +40,26 @@ Example::
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
+from .errors import ConfigError
 
 __all__ = ["GAITS", "KickAndSwing", "ScriptedGait", "ShiftAndLift", "gait_trial", "make_gait"]
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
+def _toml_value(name: str, v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
         return "true" if v else "false"
     if isinstance(v, str):
-        return repr(v).replace("'", '"')
-    return repr(float(v))
+        return json.dumps(v)  # a TOML basic string is a JSON string
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return repr(float(v))
+    raise ConfigError(f"gait parameter {name} = {v!r}: expected a number, a bool or a string")
 
 
 class ScriptedGait:
@@ -68,7 +72,7 @@ class ScriptedGait:
     kind = "shift-and-lift"
 
     def __init__(self, config_toml: str, **params: Any) -> None:
-        gait_toml = "\n".join(f"{k} = {_toml_value(v)}" for k, v in params.items()) or None
+        gait_toml = "\n".join(f"{k} = {_toml_value(k, v)}" for k, v in params.items()) or None
         self._native = _native.NativeGait(config_toml, self.kind, gait_toml)
 
     def reset(self) -> None:
