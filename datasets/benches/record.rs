@@ -31,6 +31,19 @@ fn vec_env() -> VecEnv {
     v
 }
 
+/// A fresh env recorded to `path` with the default options, its reset already recorded.
+fn recorded_env(path: &std::path::Path) -> (VecEnv, Recorder) {
+    let env = vec_env();
+    let mut rec = Recorder::new(
+        WriterOptions::new().create(path).unwrap(),
+        &env,
+        RecorderOptions::new(),
+    )
+    .unwrap();
+    rec.record_reset(&env, None, Seeds::Base(0)).unwrap();
+    (env, rec)
+}
+
 fn actions(rng: &mut ChaCha8Rng, out: &mut [f32]) {
     // Moderate random actions: episodes last, as a trained policy's do.
     out.iter_mut()
@@ -41,16 +54,7 @@ fn actions(rng: &mut ChaCha8Rng, out: &mut [f32]) {
 fn step_times(steps: usize, repeats: usize) -> (f64, f64, f64) {
     let dir = tempfile::tempdir().unwrap();
     let mut plain = vec_env();
-    let mut recorded = vec_env();
-    let mut rec = Recorder::new(
-        WriterOptions::new()
-            .create(dir.path().join("bench.mcap"))
-            .unwrap(),
-        &recorded,
-        RecorderOptions::new(),
-    )
-    .unwrap();
-    rec.record_reset(&recorded, None, Seeds::Base(0)).unwrap();
+    let (mut recorded, mut rec) = recorded_env(&dir.path().join("bench.mcap"));
     // Same seeds and actions in both: identical physics, so the difference is the recording.
     let mut rng_plain = ChaCha8Rng::seed_from_u64(0);
     let mut rng_rec = ChaCha8Rng::seed_from_u64(0);
@@ -156,16 +160,7 @@ fn benches(c: &mut Criterion) {
             plain.step(&a).unwrap();
         })
     });
-    let mut recorded = vec_env();
-    let mut rec = Recorder::new(
-        WriterOptions::new()
-            .create(dir.path().join("c.mcap"))
-            .unwrap(),
-        &recorded,
-        RecorderOptions::new(),
-    )
-    .unwrap();
-    rec.record_reset(&recorded, None, Seeds::Base(0)).unwrap();
+    let (mut recorded, mut rec) = recorded_env(&dir.path().join("c.mcap"));
     g.bench_function("recorded", |b| {
         b.iter(|| {
             actions(&mut rng, &mut a);

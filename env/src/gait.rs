@@ -82,6 +82,7 @@ use crate::error::{Error, Result};
 use crate::motor::ControlMode;
 use crate::observation::ObservationLayout;
 use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
+use crate::validate;
 
 /// Which scripted gait.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -296,56 +297,19 @@ impl GaitConfig {
 
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
-        let positive = [
-            ("gait.shift_secs", self.shift_secs),
-            ("gait.swing_secs", self.swing_secs),
-            ("gait.settle_secs", self.settle_secs),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::invalid(name, v, "must be > 0"));
-            }
-        }
-        let non_negative = [
-            ("gait.step_length_m", self.step_length_m),
-            ("gait.lift_height_m", self.lift_height_m),
-            ("gait.lower_m", self.lower_m),
-            ("gait.kick_secs", self.kick_secs),
-            ("gait.max_step_length_m", self.max_step_length_m),
-            ("gait.max_turn_step_rad", self.max_turn_step_rad),
-        ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(name, v, "must be >= 0"));
-            }
-        }
-        if !(0.0..=1.0).contains(&self.shift_fraction) {
-            return Err(Error::invalid(
-                "gait.shift_fraction",
-                self.shift_fraction,
-                "must be in [0, 1]",
-            ));
-        }
-        for (name, v) in [
-            ("gait.heading_rad", self.heading_rad),
-            ("gait.turn_step_rad", self.turn_step_rad),
-        ] {
-            if !v.is_finite() {
-                return Err(Error::invalid(name, v, "must be finite"));
-            }
-        }
-        Ok(())
-    }
-
-    /// Duration of one swing's phases (shift, kick, swing), s.
-    pub fn leg_period_secs(&self) -> f64 {
-        self.shift_secs + self.kick_secs + self.swing_secs
-    }
-
-    /// Duration of a cycle (every leg once) as configured, s (see
-    /// [`ScriptedGait::cycle_secs`] for the executed one).
-    pub fn cycle_secs(&self) -> f64 {
-        NUM_LEGS as f64 * self.leg_period_secs()
+        let p = "gait";
+        validate::positive(p, "shift_secs", self.shift_secs)?;
+        validate::positive(p, "swing_secs", self.swing_secs)?;
+        validate::positive(p, "settle_secs", self.settle_secs)?;
+        validate::non_negative(p, "step_length_m", self.step_length_m)?;
+        validate::non_negative(p, "lift_height_m", self.lift_height_m)?;
+        validate::non_negative(p, "lower_m", self.lower_m)?;
+        validate::non_negative(p, "kick_secs", self.kick_secs)?;
+        validate::non_negative(p, "max_step_length_m", self.max_step_length_m)?;
+        validate::non_negative(p, "max_turn_step_rad", self.max_turn_step_rad)?;
+        validate::in_range(p, "shift_fraction", self.shift_fraction, 0.0, 1.0)?;
+        validate::finite(p, "heading_rad", self.heading_rad)?;
+        validate::finite(p, "turn_step_rad", self.turn_step_rad)
     }
 }
 
@@ -764,12 +728,6 @@ impl ScriptedGait {
         self.repositioning_counts
     }
 
-    /// The planned roll of the platform about the stance feet's line now (kick and swing of
-    /// kick-and-swing; 0 otherwise), positive towards the swing leg, rad.
-    pub fn planned_roll_rad(&self) -> f64 {
-        self.roll_rad
-    }
-
     /// The planned body pose now: level at the planned height and yaw, rolled about the
     /// stance feet's line by `roll_rad`.
     fn world_from_base(&self, roll_rad: f64) -> Isometry3<f64> {
@@ -1010,9 +968,9 @@ mod tests {
         for kind in GaitKind::ALL {
             let mut g = ScriptedGait::new(&env, GaitConfig::for_kind(kind)).unwrap();
             let q0 = g.joint_targets_rad();
-            for j in 0..NUM_JOINTS {
+            for (j, qj) in q0.iter().enumerate() {
                 assert!(
-                    (q0[j] - env.robot.nominal_pose_rad[j % 3]).abs() < 1e-9,
+                    (qj - env.robot.nominal_pose_rad[j % 3]).abs() < 1e-9,
                     "{kind:?} joint {j}"
                 );
             }

@@ -73,9 +73,11 @@ impl NativeGait {
                             &[],
                         ));
                     }
-                    let v = o.as_array();
-                    let row: Vec<f32> = v.iter().copied().collect();
-                    self.inner.act(Some(&row))
+                    match o.as_slice() {
+                        Ok(row) => self.inner.act(Some(row)),
+                        // Not contiguous: one copy.
+                        Err(_) => self.inner.act(Some(&o.as_array().to_vec())),
+                    }
                 }
             };
             Ok(PyArray1::from_slice(py, &action))

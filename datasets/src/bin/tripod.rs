@@ -303,11 +303,10 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
         signal_hook::flag::register(sig, stop.clone()).context("installing signal handlers")?;
     }
     let mut vec = VecEnv::new(a.cfg, a.envs, a.threads, AutoresetMode::NextStep)?;
-    let policy_name = match a.policy {
-        Policy::Random => format!("random(seed={})", a.seed),
-        Policy::Zero => "zero".to_string(),
-        Policy::ShiftAndLift => GaitKind::ShiftAndLift.name().to_string(),
-        Policy::KickAndSwing => GaitKind::KickAndSwing.name().to_string(),
+    let policy_name = match (a.policy, a.policy.gait()) {
+        (_, Some(kind)) => kind.name().to_string(),
+        (Policy::Random, None) => format!("random(seed={})", a.seed),
+        (_, None) => "zero".to_string(),
     };
     let mut gaits = match a.policy.gait() {
         Some(kind) => {
