@@ -2,7 +2,7 @@
 //!
 //! - `record_64/{plain,recorded}`: a 64-env vector step (2 threads, random actions, walk)
 //!   without and with the RL data of all envs recorded at every step (plus env 0's 3D and
-//!   joint channels), zstd level 1. The summary prints the slowdown (target: <= 10%).
+//!   joint channels), zstd at the default level (-1). The summary prints the slowdown (target: <= 10%).
 //! - `writer/vec_step`: the writer alone, fed `VecStep` messages of 64 envs from a real
 //!   rollout, in MB/s of messages (target: >= 100 MB/s).
 //!
@@ -182,7 +182,7 @@ fn benches(c: &mut Criterion) {
     // The summary the acceptance criteria are stated in.
     let (tp, tr, stall) = step_times(200, 7);
     let rates: Vec<f64> = (0..5).map(|_| writer_rate(&msgs, 5)).collect();
-    println!("\n== recording summary (medians; 64 envs, 2 threads, walk, zstd level 1) ==");
+    println!("\n== recording summary (medians; 64 envs, 2 threads, walk, zstd level -1) ==");
     println!(
         "vector step: plain {:.0} env steps/s, recorded {:.0} env steps/s: recording costs {:.1}% (writer stalls {:.3} s)",
         NUM_ENVS as f64 / tp,

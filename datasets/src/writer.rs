@@ -24,11 +24,69 @@ pub enum Compression {
     None,
     /// LZ4 frames.
     Lz4,
-    /// Zstandard at `level` (1 = fastest; 1..=19), single-threaded.
+    /// Zstandard at `level`, single-threaded: 1..=19 (higher compresses more, slower), or
+    /// zstd's fast levels -7..=-1 (faster still, a few percent larger).
     Zstd {
         /// Compression level.
-        level: u32,
+        level: i32,
     },
+}
+
+impl Compression {
+    /// The default zstd level, -1: on our RL data (float arrays, which compress to ~0.79 of
+    /// their size at -1 and ~0.75 at 1) it compresses 1.4x and decompresses 2x faster than
+    /// level 1 (measured: 590 vs 420 MB/s, 1610 vs 790 MB/s), and decompression is the
+    /// largest part of reading a recording back.
+    pub const ZSTD_DEFAULT_LEVEL: i32 = -1;
+
+    /// Zstandard at the default level.
+    pub const fn zstd() -> Self {
+        Self::Zstd {
+            level: Self::ZSTD_DEFAULT_LEVEL,
+        }
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = Error;
+
+    /// `zstd` (the default level), `zstd:LEVEL`, `lz4` or `none`.
+    fn from_str(name: &str) -> Result<Self> {
+        let invalid = |reason: &str| Error::Invalid {
+            name: "compression",
+            value: name.to_string(),
+            reason: reason.into(),
+        };
+        match name {
+            "zstd" => Ok(Self::zstd()),
+            "lz4" => Ok(Self::Lz4),
+            "none" => Ok(Self::None),
+            _ => match name.strip_prefix("zstd:") {
+                Some(level) => {
+                    let level = level
+                        .parse()
+                        .map_err(|_| invalid("the zstd level must be an integer"))?;
+                    let c = Self::Zstd { level };
+                    validate_level(c)?;
+                    Ok(c)
+                }
+                None => Err(invalid("must be zstd, zstd:LEVEL, lz4 or none")),
+            },
+        }
+    }
+}
+
+fn validate_level(compression: Compression) -> Result<()> {
+    if let Compression::Zstd { level } = compression {
+        if !(-7..=-1).contains(&level) && !(1..=19).contains(&level) {
+            return Err(Error::Invalid {
+                name: "compression level",
+                value: level.to_string(),
+                reason: "zstd levels are -7..=-1 (fast) and 1..=19".into(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// How files are named and split.
@@ -51,7 +109,7 @@ pub struct WriterOptions {
 impl Default for WriterOptions {
     fn default() -> Self {
         Self {
-            compression: Compression::Zstd { level: 1 },
+            compression: Compression::zstd(),
             chunk_size_bytes: 4 << 20,
             queue_capacity: 256,
             shard_max_bytes: None,
@@ -60,13 +118,13 @@ impl Default for WriterOptions {
 }
 
 impl WriterOptions {
-    /// The defaults: zstd level 1 single-threaded (measured faster than multi-threaded on 2
+    /// The defaults: zstd level -1 single-threaded (measured faster than multi-threaded on 2
     /// cores), 4 MiB chunks, a queue of 256 messages, one file.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Chunk compression (default: `Zstd { level: 1 }`).
+    /// Chunk compression (default: [`Compression::zstd`], level -1).
     pub fn compression(mut self, compression: Compression) -> Self {
         self.compression = compression;
         self
@@ -113,15 +171,7 @@ impl WriterOptions {
     }
 
     fn validate(&self) -> Result<()> {
-        if let Compression::Zstd { level } = self.compression {
-            if !(1..=19).contains(&level) {
-                return Err(Error::Invalid {
-                    name: "compression level",
-                    value: level.to_string(),
-                    reason: "zstd levels are 1..=19".into(),
-                });
-            }
-        }
+        validate_level(self.compression)?;
         if self.queue_capacity == 0 {
             return Err(Error::Invalid {
                 name: "queue_capacity",
@@ -458,7 +508,9 @@ impl WriterThread {
             .library(format!("tripod-gym {}", env!("CARGO_PKG_VERSION")))
             .compression_threads(0);
         if let Compression::Zstd { level } = self.options.compression {
-            opts = opts.compression_level(level);
+            // The mcap crate takes the level as u32 and hands it to zstd `as i32`: the
+            // two's-complement round trip carries the fast (negative) levels through.
+            opts = opts.compression_level(level as u32);
         }
         let mcap_err = Error::mcap_write(&path);
         let mut w = opts.create(BufWriter::new(file)).map_err(mcap_err)?;
@@ -701,6 +753,18 @@ mod tests {
             .compression(Compression::Zstd { level: 40 })
             .create(dir.path().join("a.mcap"))
             .is_err());
+        assert!(WriterOptions::new()
+            .compression(Compression::Zstd { level: 0 })
+            .create(dir.path().join("a0.mcap"))
+            .is_err());
+        assert!("zstd:-9".parse::<Compression>().is_err());
+        assert!("zstd:x".parse::<Compression>().is_err());
+        assert!("gzip".parse::<Compression>().is_err());
+        assert_eq!("zstd".parse::<Compression>().unwrap(), Compression::zstd());
+        assert_eq!(
+            "zstd:3".parse::<Compression>().unwrap(),
+            Compression::Zstd { level: 3 }
+        );
         assert!(WriterOptions::new()
             .queue_capacity(0)
             .create(dir.path().join("b.mcap"))

@@ -144,6 +144,52 @@ def test_load_episodes_matches_the_env_and_the_rust_reader(tmp_path: Path) -> No
         np.testing.assert_array_equal(flat, want)
 
 
+def test_step_fast_path_equals_the_protobuf_decoder(tmp_path: Path) -> None:
+    """load_episodes reads /rl/step without the protobuf decoder when every message has the
+    same layout; it must give exactly the decoder's arrays, and hand any other message to
+    the decoder (which names what is wrong)."""
+    from tripod_gym import datasets as ds
+
+    path = tmp_path / "r.mcap"
+    _record(path, n=2, steps=300)  # past step 127, where the step's varint grows a byte
+    info = read_info(path)
+    layout = ds._step_layout(info["num_envs"], info["observation_dim"], info["action_dim"],
+                             len(info["reward_terms"]), len(info["info_fields"]))
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        raw, decoded = [], []
+        for _, _, msg, dec in reader.iter_decoded_messages(topics=["/rl/step"]):
+            raw.append(msg.data)
+            decoded.append(dec)
+    assert len({len(b) for b in raw}) > 1
+    cls = type(decoded[0])
+    fast = ds._steps_fast(raw, layout)
+    slow = ds._steps_decoded(path, raw, cls.FromString, layout)
+    assert fast is not None
+    for name in layout:
+        assert fast[name].shape == slow[name].shape, name
+        np.testing.assert_array_equal(fast[name], slow[name], err_msg=name)
+    # A short array: the fast path declines, the decoder names the field.
+    bad = cls()
+    bad.CopyFrom(decoded[5])
+    bad.observations = bad.observations[:-4]
+    broken = raw[:5] + [bad.SerializeToString()] + raw[6:]
+    assert ds._steps_fast(broken, layout) is None
+    with pytest.raises(CorruptRecordingError, match="observations holds"):
+        ds._steps_decoded(path, broken, cls.FromString, layout)
+    # Same fields in another order (valid protobuf): the fast path declines, the decoder reads it.
+    fields = ds._wire_fields(raw[7])
+    assert fields is not None
+    pieces, at = [], 0
+    for _, _, _, end in fields:
+        pieces.append(raw[7][at:end])
+        at = end
+    reordered = raw[:7] + [b"".join(reversed(pieces))] + raw[8:]
+    assert ds._steps_fast(reordered, layout) is None
+    again = ds._steps_decoded(path, reordered, cls.FromString, layout)
+    np.testing.assert_array_equal(again["observations"], slow["observations"])
+
+
 def test_foxglove_scene_and_transforms_describe_the_robot(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     _record(path, steps=20)

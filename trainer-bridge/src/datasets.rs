@@ -10,19 +10,10 @@ use tripod_datasets::{Compression, Error};
 
 use crate::error::{guard, raise, to_py};
 
-/// Parses `zstd`, `lz4` or `none`.
+/// Parses `zstd`, `zstd:LEVEL`, `lz4` or `none`.
 pub fn parse_compression(py: Python<'_>, name: &str) -> PyResult<Compression> {
-    match name {
-        "zstd" => Ok(Compression::Zstd { level: 1 }),
-        "lz4" => Ok(Compression::Lz4),
-        "none" => Ok(Compression::None),
-        other => Err(raise(
-            py,
-            "ConfigError",
-            format!("invalid compression {other:?}: must be zstd, lz4 or none"),
-            &[],
-        )),
-    }
+    name.parse()
+        .map_err(|e: Error| raise(py, "ConfigError", e.to_string(), &[]))
 }
 
 /// Converts a datasets error into the matching Python exception.

@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
@@ -104,7 +104,7 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// Chunk compression.
+        /// Chunk compression: zstd (level -1), zstd:LEVEL, lz4 or none.
         #[arg(long, default_value = "zstd")]
         compression: String,
         /// No progress bar.
@@ -185,12 +185,7 @@ fn run(cli: Cli) -> Result<i32> {
                         .with_context(|| format!("--heavy-envs: {s:?} is not an env index"))
                 })
                 .collect::<Result<_>>()?;
-            let compression = match compression.as_str() {
-                "zstd" => Compression::Zstd { level: 1 },
-                "lz4" => Compression::Lz4,
-                "none" => Compression::None,
-                other => bail!("--compression: {other:?} is not zstd, lz4 or none"),
-            };
+            let compression: Compression = compression.parse().context("--compression")?;
             rollout(RolloutArgs {
                 cfg,
                 policy,

@@ -90,7 +90,8 @@ class Recordable:
         """Records to the MCAP file `path` (with `shard`, a directory of
         ``rollout-NNNNN.mcap`` shards split by size or episode count). `heavy_envs`: envs
         with the 3D scene, link transforms, joint states and foot forces (default: env 0).
-        `policy`: the policy's identity, kept in the metadata. The file is created now, so a
+        `policy`: the policy's identity, kept in the metadata. `compression`: ``zstd`` (level
+        -1, the fastest to read back), ``zstd:LEVEL``, ``lz4`` or ``none``. The file is created now, so a
         bad path fails before any simulation. Episodes in progress when recording starts
         are not recorded; the first reset after it starts them."""
         self._native.start_recording(
@@ -230,25 +231,146 @@ def load_episodes(path: str | Path | Iterable[str | Path]) -> Iterator[Episode]:
             yield from _read_file(p, reader, info, partial)
 
 
+# /rl/step's byte fields (tripod_gym.VecStep): field number -> (name, dtype, shape per env).
+_STEP_BYTES = {7: "episode_ids", 8: "transition", 9: "actions", 10: "observations",
+               11: "rewards", 12: "reward_terms", 13: "terminated", 14: "truncated",
+               15: "physics_fault", 16: "infos"}
+
+
+def _step_layout(n: int, d: int, a: int, k: int, ni: int) -> dict[str, tuple[str, tuple[int, ...]]]:
+    return {"episode_ids": ("<u8", (n,)), "transition": ("u1", (n,)),
+            "actions": ("<f4", (n, a)), "observations": ("<f4", (n, d)),
+            "rewards": ("<f4", (n,)), "reward_terms": ("<f4", (n, k)),
+            "terminated": ("u1", (n,)), "truncated": ("u1", (n,)),
+            "physics_fault": ("u1", (n,)), "infos": ("<f8", (n, ni))}
+
+
+def _varint(b: bytes, i: int) -> tuple[int, int]:
+    v = shift = 0
+    while True:
+        if i >= len(b) or shift > 63:
+            raise ValueError("truncated varint")
+        c = b[i]
+        v |= (c & 0x7F) << shift
+        i += 1
+        if c < 0x80:
+            return v, i
+        shift += 7
+
+
+def _wire_fields(b: bytes) -> list[tuple[int, int, int, int]] | None:
+    """(field number, wire type, payload start, payload end) of every field of a protobuf
+    message, or None where it does not parse."""
+    out, i = [], 0
+    try:
+        while i < len(b):
+            tag, i = _varint(b, i)
+            field, wt = tag >> 3, tag & 7
+            if wt == 0:
+                j = i
+                _, i = _varint(b, i)
+            elif wt == 2:
+                ln, j = _varint(b, i)
+                i = j + ln
+            elif wt in (1, 5):
+                j, i = i, i + (8 if wt == 1 else 4)
+            else:
+                return None
+            if i > len(b):
+                return None
+            out.append((field, wt, j, i))
+    except ValueError:
+        return None
+    return out
+
+
+def _steps_fast(raw: list[bytes], layout: dict[str, tuple[str, tuple[int, ...]]]) -> Any:
+    """The /rl/step messages as one numpy record array (a field per VecStep array, shaped
+    (steps, N, ...)), without the protobuf decoder: every message has the same fields of the
+    same sizes, so after the varint `step` (field 1, first) every message is the same bytes
+    layout. The layout is read off the first message and checked against every message (tags,
+    lengths and the constant scalars must be byte-identical); each message is then one copy
+    into a (steps, bytes) matrix viewed through a structured dtype. Returns None where a message
+    does not fit (the decoder path then reports what is wrong). This is the loader's hot
+    path: the protobuf decoder, its per-field bytes objects and their joining cost about as
+    much as reading the file."""
+    fields = _wire_fields(raw[0])
+    if not fields:
+        return None
+    head = fields[0][3] if fields[0][:2] == (1, 0) else 0
+    if any(f == 1 for f, *_ in fields[1 if head else 0:]):
+        return None
+    tail = len(raw[0]) - head
+    names, formats, offsets = [], [], []
+    varying = np.zeros(tail, bool)
+    seen = set()
+    for f, wt, j, e in fields[1 if head else 0:]:
+        if wt == 2:
+            varying[j - head:e - head] = True
+        name = _STEP_BYTES.get(f)
+        if name is None:
+            continue
+        dtype, shape = layout[name]
+        if wt != 2 or name in seen or e - j != np.dtype(dtype).itemsize * int(np.prod(shape)):
+            return None
+        seen.add(name)
+        names.append(name)
+        formats.append((dtype, shape))
+        offsets.append(j - head)
+    for name, (dtype, shape) in layout.items():
+        if name not in seen and int(np.prod(shape)) != 0:
+            return None  # a missing array that is not empty
+    mat = np.empty((len(raw), tail), np.uint8)
+    for r, b in enumerate(raw):
+        h = len(b) - tail
+        # The head is only the step's varint: tag 0x08, continuation bits on all but its last.
+        if h < 0 or (h and (b[0] != 0x08 or b[h - 1] >= 0x80 or any(c < 0x80 for c in b[1:h - 1]))):
+            return None
+        mat[r] = np.frombuffer(b, np.uint8, tail, h)
+    const = np.flatnonzero(~varying)
+    if const.size and not (mat[:, const] == mat[0, const]).all():
+        return None
+    rec_dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": tail})
+    rec = mat.view(rec_dtype)[:, 0]
+    return {name: rec[name] if name in seen else np.zeros((len(raw), *shape), dtype)
+            for name, (dtype, shape) in layout.items()}
+
+
+def _steps_decoded(p: Path, raw: list[bytes], decode: Any,
+                   layout: dict[str, tuple[str, tuple[int, ...]]]) -> dict[str, np.ndarray]:
+    """The same arrays through the protobuf decoder, checking every array's size."""
+    parts: dict[str, list[bytes]] = {name: [] for name in layout}
+    sizes = {name: np.dtype(t).itemsize * int(np.prod(s)) for name, (t, s) in layout.items()}
+    for b in raw:
+        m = _guard(p, lambda: decode(b))
+        for name in layout:
+            v = getattr(m, name)
+            if len(v) != sizes[name]:
+                raise CorruptRecordingError(
+                    f"{p}: /rl/step {m.step}: {name} holds {len(v)} bytes, expected "
+                    f"{sizes[name]}", path=str(p))
+            parts[name].append(v)
+    return {name: np.frombuffer(b"".join(parts[name]), t).reshape(-1, *s)
+            for name, (t, s) in layout.items()}
+
+
 def _read_file(p: Path, reader: Any, info: dict[str, Any],
                partial: dict[int, _Partial]) -> Iterator[Episode]:
     n, d, a = info["num_envs"], info["observation_dim"], info["action_dim"]
     terms, fields = info["reward_terms"], info["info_fields"]
     k, ni = len(terms), len(fields)
+    layout = _step_layout(n, d, a, k, ni)
     ends: list[Any] = []
-    # Raw bytes of every /rl/step field, joined and decoded once per file: per-message numpy
-    # calls would cost more than the data.
-    names = ("episode_ids", "transition", "observations", "actions", "rewards", "reward_terms",
-             "terminated", "truncated", "physics_fault", "infos")
-    raw: dict[str, list[bytes]] = {k: [] for k in names}
-    sizes = {"episode_ids": 8 * n, "transition": n, "observations": 4 * n * d,
-             "actions": 4 * n * a, "rewards": 4 * n, "reward_terms": 4 * n * k,
-             "terminated": n, "truncated": n, "physics_fault": n, "infos": 8 * n * ni}
+    raw: list[bytes] = []
+    step_decoder: Any = None
+    from mcap_protobuf.decoder import DecoderFactory
+    factory = DecoderFactory()
+    decoders: dict[int, Any] = {}
 
     def messages() -> Iterator[Any]:
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
+        for schema, channel, message in reader.iter_messages(
                 topics=[_STEP, _START, _END], log_time_order=False):
-            yield channel.topic, schema.name, decoded
+            yield channel, schema, message.data
 
     it = messages()
     want = {_STEP: "tripod_gym.VecStep", _START: "tripod_gym.EpisodeStart",
@@ -262,40 +384,45 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
             raise
         except Exception as e:
             raise CorruptRecordingError(f"{p}: corrupt or truncated MCAP file: {e}", path=str(p)) from e
-        topic, schema, m = item
-        if schema != want[topic]:
-            raise CorruptRecordingError(f"{p}: channel {topic} has schema {schema!r}, expected "
-                                        f"{want[topic]!r}", path=str(p), schema=schema)
+        channel, schema, data = item
+        topic = channel.topic
+        if schema is None or schema.name != want[topic]:
+            name = None if schema is None else schema.name
+            raise CorruptRecordingError(f"{p}: channel {topic} has schema {name!r}, expected "
+                                        f"{want[topic]!r}", path=str(p), schema=name)
+        decode = decoders.get(schema.id)
+        if decode is None:
+            decode = _guard(p, lambda: factory.decoder_for(channel.message_encoding, schema))
+            if decode is None:
+                raise CorruptRecordingError(
+                    f"{p}: channel {topic} has message encoding {channel.message_encoding!r}, "
+                    "expected 'protobuf'", path=str(p), schema=schema.name)
+            decoders[schema.id] = decode
         if topic == _STEP:
-            for name in names:
-                b = getattr(m, name)
-                if len(b) != sizes[name]:
-                    raise CorruptRecordingError(
-                        f"{p}: /rl/step {m.step}: {name} holds {len(b)} bytes, expected "
-                        f"{sizes[name]}", path=str(p))
-                raw[name].append(b)
+            step_decoder = decode
+            raw.append(data)
         elif topic == _START:
+            m = _guard(p, lambda: decode(data))
             partial[m.episode_id] = _Partial(
                 m, _frombuffer(p, m.observation, "<f4", (d,), "observation"),
                 _frombuffer(p, m.info, "<f8", (ni,), "info"))
         else:
-            ends.append(m)
+            ends.append(_guard(p, lambda: decode(data)))
 
     # Group this file's rows by episode: each episode is a run of consecutive steps in its
     # env's column of the (steps, n, ...) arrays, so it is one strided slice (copied once,
     # when the episode's arrays are assembled), no sort and no gather.
-    if raw["transition"]:
-        def arr(name: str, dtype: str, *shape: int) -> np.ndarray:
-            a_ = np.frombuffer(b"".join(raw[name]), dtype).reshape(-1, n, *shape)
-            raw[name] = []
-            return a_
-
-        mask = arr("transition", "u1").astype(bool)
-        ids = arr("episode_ids", "<u8")
-        cat = {"obs": arr("observations", "<f4", d), "act": arr("actions", "<f4", a),
-               "rew": arr("rewards", "<f4"), "terms": arr("reward_terms", "<f4", k),
-               "term": arr("terminated", "u1"), "trunc": arr("truncated", "u1"),
-               "fault": arr("physics_fault", "u1"), "infos": arr("infos", "<f8", ni)}
+    if raw:
+        steps = _steps_fast(raw, layout)
+        if steps is None:
+            steps = _steps_decoded(p, raw, step_decoder, layout)
+        raw.clear()
+        mask = steps["transition"].astype(bool)
+        ids = steps["episode_ids"]
+        cat = {"obs": steps["observations"], "act": steps["actions"], "rew": steps["rewards"],
+               "terms": steps["reward_terms"], "term": steps["terminated"],
+               "trunc": steps["truncated"], "fault": steps["physics_fault"],
+               "infos": steps["infos"]}
         for i in range(n):
             rows = np.flatnonzero(mask[:, i])
             if rows.size == 0:
@@ -313,14 +440,14 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
                         f"{p}: episode {int(eids[r0])} has gaps in its steps", path=str(p))
                 part.rows.append({c: v[s0:s1, i] for c, v in cat.items()})
 
-    for e in ends:
-        part = partial.pop(e.episode_id, None)
+    for end in ends:
+        part = partial.pop(end.episode_id, None)
         if part is None:
             continue
         t = sum(int(r["rew"].shape[0]) for r in part.rows)
-        if t != e.length:
+        if t != end.length:
             raise CorruptRecordingError(
-                f"{p}: episode {e.episode_id} has {t} transitions, its end record says {e.length}",
+                f"{p}: episode {end.episode_id} has {t} transitions, its end record says {end.length}",
                 path=str(p))
         # One allocation per array, filled from the (strided) views of the file's arrays: the
         # episode owns contiguous arrays, and each value is copied once. The per-field info
@@ -351,7 +478,7 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         infos["physics_fault"] = np.concatenate([[False], flags[2]])
         s = part.start
         yield Episode(
-            episode_id=int(e.episode_id), env_index=int(e.env_index),
+            episode_id=int(end.episode_id), env_index=int(end.env_index),
             seed=int(s.seed) if s.has_seed else None, observations=obs, actions=act,
             rewards=rew, terminations=flags[0], truncations=flags[1], infos=infos, path=str(p))
 
@@ -368,14 +495,14 @@ def to_minari(episodes: Iterable[Episode] | str | Path, dataset_id: str, *,
 
     import gymnasium as gym
     try:
-        import minari
-        from minari.data_collector import EpisodeBuffer
+        import minari  # type: ignore[import-untyped]
+        from minari.data_collector import EpisodeBuffer  # type: ignore[import-untyped]
     except ImportError as e:  # an optional extra
         raise ImportError("to_minari needs Minari: pip install 'minari[hdf5]'") from e
     if data_path is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(data_path)
     source = load_episodes(episodes) if isinstance(episodes, (str, Path)) else episodes
-    buffers = []
+    buffers: list[Any] = []
     obs_dim = None
     for ep in source:
         obs_dim = ep.observations.shape[1]
