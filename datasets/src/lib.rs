@@ -44,7 +44,7 @@ pub mod writer;
 
 pub use error::{Error, Result};
 pub use reader::{read_recording, recording_files, Episode, Recording};
-pub use recorder::{Recorder, RecorderOptions};
+pub use recorder::{EnvRecorder, RecordSource, Recorder, RecorderOptions};
 pub use recover::{recover, RecoverReport};
 pub use replay::{replay_episode, Mismatch, ReplayReport};
 pub use writer::{Compression, RolloutWriter, WriteStats, WriteSummary, WriterOptions};

@@ -3,6 +3,8 @@
 //! Call [`Recorder::record_reset`] after every `VecEnv::reset`/`reset_masked` and
 //! [`Recorder::record_step`] after every `VecEnv::step`, with the same arguments. The recorder
 //! reads everything else (observations, rewards, terms, flags, link poses) from the env.
+//! [`EnvRecorder`] does the same for one [`TripodEnv`] (a gymnasium `Env`): its recordings
+//! are those of a batch of one without autoreset, so every reader and replay takes them.
 
 use std::collections::BTreeMap;
 
@@ -14,7 +16,8 @@ use nalgebra::Isometry3;
 use prost::Message;
 use tripod_env::env::INFO_DIM;
 use tripod_env::robot::{LINK_NAMES, NUM_LEGS};
-use tripod_env::{Seeds, TripodEnv, VecEnv, JOINT_NAMES, NUM_JOINTS};
+use tripod_env::vec_env::VecBuffers;
+use tripod_env::{AutoresetMode, Seeds, StepOutcome, TripodEnv, VecEnv, JOINT_NAMES, NUM_JOINTS};
 
 use crate::error::{Error, Result};
 use crate::schema::{self, bools_to_bytes, to_bytes, EpisodeEnd, EpisodeStart, VecStep};
@@ -83,6 +86,177 @@ struct Heavy {
     feet: ChannelId,
 }
 
+/// What a [`Recorder`] reads: a batch of envs and the buffers of its last reset or step.
+/// [`VecEnv`] is one; [`EnvRecorder`] presents a single [`TripodEnv`] as a batch of one.
+pub trait RecordSource {
+    /// Envs in the batch.
+    fn num_envs(&self) -> usize;
+    /// Observation length.
+    fn observation_dim(&self) -> usize;
+    /// Reward term names.
+    fn reward_terms(&self) -> &'static [&'static str];
+    /// How episodes restart.
+    fn autoreset_mode(&self) -> AutoresetMode;
+    /// The outputs of the last reset or step.
+    fn buffers(&self) -> &VecBuffers;
+    /// Env `i`.
+    fn env(&self, i: usize) -> &TripodEnv;
+}
+
+impl RecordSource for VecEnv {
+    fn num_envs(&self) -> usize {
+        VecEnv::num_envs(self)
+    }
+    fn observation_dim(&self) -> usize {
+        VecEnv::observation_dim(self)
+    }
+    fn reward_terms(&self) -> &'static [&'static str] {
+        VecEnv::reward_terms(self)
+    }
+    fn autoreset_mode(&self) -> AutoresetMode {
+        VecEnv::autoreset_mode(self)
+    }
+    fn buffers(&self) -> &VecBuffers {
+        VecEnv::buffers(self)
+    }
+    fn env(&self, i: usize) -> &TripodEnv {
+        VecEnv::env(self, i)
+    }
+}
+
+/// One env and its one-row buffers, as a [`RecordSource`].
+struct Single<'a> {
+    env: &'a TripodEnv,
+    buffers: &'a VecBuffers,
+}
+
+impl RecordSource for Single<'_> {
+    fn num_envs(&self) -> usize {
+        1
+    }
+    fn observation_dim(&self) -> usize {
+        self.env.observation_dim()
+    }
+    fn reward_terms(&self) -> &'static [&'static str] {
+        self.env.reward_terms()
+    }
+    fn autoreset_mode(&self) -> AutoresetMode {
+        AutoresetMode::Disabled
+    }
+    fn buffers(&self) -> &VecBuffers {
+        self.buffers
+    }
+    fn env(&self, _i: usize) -> &TripodEnv {
+        self.env
+    }
+}
+
+/// Records one [`TripodEnv`] stepped by its caller (a gymnasium `Env`: no autoreset, the
+/// caller resets). Call [`EnvRecorder::record_reset`] after every `reset` and
+/// [`EnvRecorder::record_step`] after every `step` with what they returned; the file is that
+/// of a batch of one (env index 0, autoreset disabled).
+pub struct EnvRecorder {
+    recorder: Recorder,
+    buffers: VecBuffers,
+}
+
+impl EnvRecorder {
+    /// Registers the channels and writes the metadata, as [`Recorder::new`].
+    pub fn new(writer: RolloutWriter, env: &TripodEnv, options: RecorderOptions) -> Result<Self> {
+        let (d, k) = (env.observation_dim(), env.reward_terms().len());
+        let buffers = VecBuffers {
+            observations: vec![0.0; d],
+            rewards: vec![0.0],
+            terminated: vec![false],
+            truncated: vec![false],
+            physics_fault: vec![false],
+            reward_terms: vec![0.0; k],
+            final_observations: vec![0.0; d],
+            has_final: vec![false],
+            reset_in_step: vec![false],
+            info: vec![0.0; INFO_DIM],
+            final_info: vec![0.0; INFO_DIM],
+        };
+        let recorder = Recorder::new(
+            writer,
+            &Single {
+                env,
+                buffers: &buffers,
+            },
+            options,
+        )?;
+        Ok(Self { recorder, buffers })
+    }
+
+    /// Records `env.reset(seed, obs)`, just made; an episode still running is dropped.
+    pub fn record_reset(&mut self, env: &TripodEnv, seed: Option<u64>, obs: &[f32]) -> Result<()> {
+        self.fill(env, obs)?;
+        self.buffers.reward_terms.fill(0.0);
+        let seeds = match seed {
+            Some(s) => Seeds::Base(s),
+            None => Seeds::Continue,
+        };
+        let src = Single {
+            env,
+            buffers: &self.buffers,
+        };
+        self.recorder.record_reset(&src, None, seeds)
+    }
+
+    /// Records `env.step(action, obs, terms)`, just made, which returned `outcome`.
+    pub fn record_step(
+        &mut self,
+        env: &TripodEnv,
+        action: &[f32],
+        obs: &[f32],
+        outcome: &StepOutcome,
+        terms: &[f32],
+    ) -> Result<()> {
+        self.fill(env, obs)?;
+        if terms.len() != self.buffers.reward_terms.len() {
+            return Err(Error::Invalid {
+                name: "reward terms",
+                value: terms.len().to_string(),
+                reason: format!("expected {} values", self.buffers.reward_terms.len()),
+            });
+        }
+        let b = &mut self.buffers;
+        b.reward_terms.copy_from_slice(terms);
+        b.rewards[0] = outcome.reward;
+        b.terminated[0] = outcome.terminated;
+        b.truncated[0] = outcome.truncated;
+        b.physics_fault[0] = outcome.physics_fault;
+        let src = Single {
+            env,
+            buffers: &self.buffers,
+        };
+        self.recorder.record_step(&src, action)
+    }
+
+    fn fill(&mut self, env: &TripodEnv, obs: &[f32]) -> Result<()> {
+        if obs.len() != self.buffers.observations.len() {
+            return Err(Error::Invalid {
+                name: "observation",
+                value: obs.len().to_string(),
+                reason: format!("expected {} values", self.buffers.observations.len()),
+            });
+        }
+        self.buffers.observations.copy_from_slice(obs);
+        self.buffers.info.copy_from_slice(env.info());
+        Ok(())
+    }
+
+    /// The recorder (its counters).
+    pub fn recorder(&self) -> &Recorder {
+        &self.recorder
+    }
+
+    /// Finishes the files, as [`Recorder::finish`].
+    pub fn finish(self) -> Result<WriteSummary> {
+        self.recorder.finish()
+    }
+}
+
 /// Records a [`VecEnv`]'s rollouts (see the module docs).
 pub struct Recorder {
     writer: RolloutWriter,
@@ -110,7 +284,11 @@ pub struct Recorder {
 impl Recorder {
     /// Registers the channels and writes the metadata (the recording's description, the full
     /// config as TOML) and the robot config attachment.
-    pub fn new(mut writer: RolloutWriter, vec: &VecEnv, options: RecorderOptions) -> Result<Self> {
+    pub fn new(
+        mut writer: RolloutWriter,
+        vec: &impl RecordSource,
+        options: RecorderOptions,
+    ) -> Result<Self> {
         let n = vec.num_envs();
         for &i in &options.heavy_envs {
             if i >= n {
@@ -210,7 +388,7 @@ impl Recorder {
         })
     }
 
-    fn check_envs(&self, vec: &VecEnv) -> Result<()> {
+    fn check_envs(&self, vec: &impl RecordSource) -> Result<()> {
         if vec.num_envs() != self.num_envs || vec.observation_dim() != self.obs_dim {
             return Err(Error::Invalid {
                 name: "vec env",
@@ -233,7 +411,7 @@ impl Recorder {
     /// dataset (it has no end).
     pub fn record_reset(
         &mut self,
-        vec: &VecEnv,
+        vec: &impl RecordSource,
         mask: Option<&[bool]>,
         seeds: Seeds,
     ) -> Result<()> {
@@ -295,7 +473,7 @@ impl Recorder {
     }
 
     /// Records the step `VecEnv::step(actions)` just made.
-    pub fn record_step(&mut self, vec: &VecEnv, actions: &[f32]) -> Result<()> {
+    pub fn record_step(&mut self, vec: &impl RecordSource, actions: &[f32]) -> Result<()> {
         self.check_envs(vec)?;
         let (n, d, k) = (self.num_envs, self.obs_dim, self.num_terms);
         if actions.len() != n * NUM_JOINTS {

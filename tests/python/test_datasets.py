@@ -190,6 +190,50 @@ def test_step_fast_path_equals_the_protobuf_decoder(tmp_path: Path) -> None:
     np.testing.assert_array_equal(again["observations"], slow["observations"])
 
 
+def test_single_gymnasium_env_records_loads_and_replays(tmp_path: Path) -> None:
+    """A plain gymnasium Env records as a vector of one without autoreset: the episodes read
+    back are what it returned, a reset mid-episode drops that episode, and replay matches."""
+    import gymnasium as gym
+
+    import tripod_gym  # noqa: F401  (registers the envs)
+
+    env = gym.make("tripod_gym/Walk-v0", **EARLY_END).unwrapped
+    path = tmp_path / "single.mcap"
+    env.start_recording(path, policy="random-test")
+    assert env.recording
+    rng = np.random.default_rng(5)
+    done_eps = []
+    for ep in range(4):
+        obs, _ = env.reset(seed=100 + ep)
+        rows = [obs.copy()]
+        acts, rews = [], []
+        for _ in range(5 if ep == 0 else 400):  # the first is cut short by the next reset
+            a = rng.uniform(-1, 1, 9).astype(np.float32)
+            obs, r, term, trunc, _ = env.step(a)
+            rows.append(obs.copy())
+            acts.append(a)
+            rews.append(r)
+            if term or trunc:
+                done_eps.append((100 + ep, np.stack(rows), np.stack(acts), np.array(rews, np.float32)))
+                break
+    stats = env.recording_stats()
+    assert stats is not None and stats["episodes"] == len(done_eps) == 3
+    summary = env.stop_recording()
+    assert summary["files"] == [str(path)] and not env.recording
+    info = read_info(path)
+    assert info["num_envs"] == 1 and info["autoreset_mode"] == "Disabled"
+    eps = list(load_episodes(path))
+    assert [e.seed for e in eps] == [s for s, *_ in done_eps]
+    for ep, (seed, obs, act, rew) in zip(eps, done_eps):
+        assert ep.env_index == 0
+        np.testing.assert_array_equal(ep.observations, obs)
+        np.testing.assert_array_equal(ep.actions, act)
+        np.testing.assert_array_equal(ep.rewards, rew)
+        rep = replay(path, ep.episode_id)
+        assert rep["matches"], rep
+    env.close()
+
+
 def test_foxglove_scene_and_transforms_describe_the_robot(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     _record(path, steps=20)

@@ -6,7 +6,9 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tripod_datasets::{Compression, Error};
+use tripod_datasets::{
+    Compression, Error, Recorder, RecorderOptions, RolloutWriter, WriteSummary, WriterOptions,
+};
 
 use crate::error::{guard, raise, to_py};
 
@@ -14,6 +16,91 @@ use crate::error::{guard, raise, to_py};
 pub fn parse_compression(py: Python<'_>, name: &str) -> PyResult<Compression> {
     name.parse()
         .map_err(|e: Error| raise(py, "ConfigError", e.to_string(), &[]))
+}
+
+/// `(episodes, steps, messages, message_bytes, stall_secs)`.
+pub type RecordingStats = (u64, u64, u64, u64, f64);
+/// `(files, messages, message_bytes, file_bytes, stall_secs)`.
+pub type RecordingSummary = (Vec<String>, u64, u64, u64, f64);
+
+/// The arguments of `start_recording` (the same on `NativeEnv` and `NativeVecEnv`).
+pub struct RecordingArgs {
+    /// The file, or with `shard` the directory of shards.
+    pub path: std::path::PathBuf,
+    /// Envs with the 3D and joint channels.
+    pub heavy_envs: Vec<usize>,
+    /// The policy's identity, for the metadata.
+    pub policy: String,
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Write `rollout-NNNNN.mcap` shards into `path`.
+    pub shard: bool,
+    /// Shard size limit, MiB of messages.
+    pub shard_max_mb: Option<u64>,
+    /// Shard episode limit.
+    pub shard_max_episodes: Option<u64>,
+    /// Extra metadata entries.
+    pub metadata: Option<std::collections::BTreeMap<String, String>>,
+}
+
+impl RecordingArgs {
+    /// Creates the file (or the shard directory): a bad path fails here, before any step.
+    /// `recording`: one is already running (an error).
+    pub fn open(self, recording: bool) -> Result<(RolloutWriter, RecorderOptions), Error> {
+        if recording {
+            return Err(Error::Invalid {
+                name: "recording",
+                value: self.path.display().to_string(),
+                reason: "already recording; call stop_recording first".into(),
+            });
+        }
+        let opts = WriterOptions::new()
+            .compression(self.compression)
+            .shard_max_bytes(self.shard_max_mb.map(|m| m << 20));
+        let writer = if self.shard {
+            opts.create_shards(&self.path, "rollout")?
+        } else {
+            opts.create(&self.path)?
+        };
+        let mut ro = RecorderOptions::new()
+            .heavy_envs(self.heavy_envs)
+            .policy(self.policy)
+            .shard_max_episodes(self.shard_max_episodes);
+        for (k, v) in self.metadata.unwrap_or_default() {
+            ro = ro.metadata(k, v);
+        }
+        Ok((writer, ro))
+    }
+}
+
+/// A running recording's counters.
+pub fn recording_stats(r: &Recorder) -> RecordingStats {
+    let s = r.stats();
+    (
+        r.episodes_completed(),
+        r.steps(),
+        s.messages,
+        s.message_bytes,
+        s.stall_secs,
+    )
+}
+
+/// `stop_recording`'s result; `None`: no recording was running (an error).
+pub fn recording_summary(
+    summary: Option<Result<WriteSummary, Error>>,
+) -> Result<RecordingSummary, Error> {
+    let s = summary.ok_or_else(|| Error::Invalid {
+        name: "recording",
+        value: "none".into(),
+        reason: "no recording is running".into(),
+    })??;
+    Ok((
+        s.files.iter().map(|f| f.display().to_string()).collect(),
+        s.stats.messages,
+        s.stats.message_bytes,
+        s.file_bytes,
+        s.stats.stall_secs,
+    ))
 }
 
 /// Converts a datasets error into the matching Python exception.

@@ -4,15 +4,20 @@ use std::sync::Mutex;
 
 use numpy::{PyArray1, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
+use tripod_datasets::EnvRecorder;
 use tripod_env::TripodEnv;
 
 use crate::config::parse;
+use crate::datasets::{
+    dataset_error_to_py, parse_compression, recording_stats, recording_summary, RecordingArgs,
+    RecordingStats, RecordingSummary,
+};
 use crate::error::{guard, raise, to_py};
 
 /// One simulated tripod. Built from canonical TOML (see `normalize_config`).
 #[pyclass(module = "tripod_gym._native", name = "NativeEnv")]
 pub struct NativeEnv {
-    inner: Mutex<TripodEnv>,
+    inner: Mutex<Inner>,
     config_toml: String,
     obs_dim: usize,
     reward_terms: Vec<&'static str>,
@@ -32,10 +37,26 @@ type StepResult<'py> = (
     Bound<'py, PyArray1<f64>>,
 );
 
+struct Inner {
+    env: TripodEnv,
+    /// Where resets and steps are recorded, between `start_recording` and `stop_recording`.
+    recorder: Option<EnvRecorder>,
+}
+
 impl NativeEnv {
-    fn lock(&self) -> std::sync::MutexGuard<'_, TripodEnv> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
         // A panic is caught before it can poison anything we rely on; recover the guard.
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Runs `f` on the env with the GIL released; errors become Python exceptions.
+    fn with_inner<T: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Inner) -> Result<T, tripod_datasets::Error> + Send,
+    ) -> PyResult<T> {
+        py.detach(|| f(&mut self.lock()))
+            .map_err(|e| dataset_error_to_py(py, e))
     }
 }
 
@@ -50,7 +71,10 @@ impl NativeEnv {
             Ok(Self {
                 obs_dim: env.observation_dim(),
                 reward_terms: env.reward_terms().to_vec(),
-                inner: Mutex::new(env),
+                inner: Mutex::new(Inner {
+                    env,
+                    recorder: None,
+                }),
                 config_toml,
             })
         })
@@ -80,12 +104,13 @@ impl NativeEnv {
     fn reset<'py>(&self, py: Python<'py>, seed: Option<u64>) -> PyResult<ResetResult<'py>> {
         guard(py, || {
             let mut obs = vec![0.0f32; self.obs_dim];
-            let (res, info) = py.detach(|| {
-                let mut env = self.lock();
-                let res = env.reset(seed, &mut obs);
-                (res, *env.info())
-            });
-            res.map_err(|e| to_py(py, e))?;
+            let info = self.with_inner(py, |inner| {
+                inner.env.reset(seed, &mut obs)?;
+                if let Some(r) = inner.recorder.as_mut() {
+                    r.record_reset(&inner.env, seed, &obs)?;
+                }
+                Ok(*inner.env.info())
+            })?;
             Ok((PyArray1::from_vec(py, obs), PyArray1::from_slice(py, &info)))
         })
     }
@@ -112,12 +137,13 @@ impl NativeEnv {
             let action: Vec<f32> = action.as_array().iter().copied().collect();
             let mut obs = vec![0.0f32; self.obs_dim];
             let mut terms = vec![0.0f32; self.reward_terms.len()];
-            let (res, info) = py.detach(|| {
-                let mut env = self.lock();
-                let res = env.step(&action, &mut obs, &mut terms);
-                (res, *env.info())
-            });
-            let out = res.map_err(|e| to_py(py, e))?;
+            let (out, info) = self.with_inner(py, |inner| {
+                let out = inner.env.step(&action, &mut obs, &mut terms)?;
+                if let Some(r) = inner.recorder.as_mut() {
+                    r.record_step(&inner.env, &action, &obs, &out, &terms)?;
+                }
+                Ok((out, *inner.env.info()))
+            })?;
             Ok((
                 PyArray1::from_vec(py, obs),
                 out.reward,
@@ -133,13 +159,13 @@ impl NativeEnv {
     /// Control steps since the last reset.
     #[getter]
     fn elapsed_steps(&self) -> usize {
-        self.lock().elapsed_steps()
+        self.lock().env.elapsed_steps()
     }
 
     /// The episode's task command (walk: forward m/s, lateral m/s, yaw rate rad/s).
     #[getter]
     fn command(&self) -> [f64; 3] {
-        self.lock().task_state().command
+        self.lock().env.task_state().command
     }
 
     /// Ground truth of the current state as a dict of floats and lists (None after a physics
@@ -148,8 +174,8 @@ impl NativeEnv {
         &self,
         py: Python<'py>,
     ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
-        let env = self.lock();
-        let Some(s) = env.state() else {
+        let inner = self.lock();
+        let Some(s) = inner.env.state() else {
             return Ok(None);
         };
         let d = pyo3::types::PyDict::new(py);
@@ -161,5 +187,65 @@ impl NativeEnv {
         d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
         d.set_item("time_secs", s.time_secs)?;
         Ok(Some(d))
+    }
+
+    /// Starts recording every reset and step to MCAP, as `NativeVecEnv.start_recording` does
+    /// (the file is that of a batch of one env, autoreset disabled).
+    #[pyo3(signature = (path, *, heavy_envs=vec![0], policy="unknown".to_string(), compression="zstd", shard=false, shard_max_mb=None, shard_max_episodes=None, metadata=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn start_recording(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        heavy_envs: Vec<usize>,
+        policy: String,
+        compression: &str,
+        shard: bool,
+        shard_max_mb: Option<u64>,
+        shard_max_episodes: Option<u64>,
+        metadata: Option<std::collections::BTreeMap<String, String>>,
+    ) -> PyResult<()> {
+        guard(py, || {
+            let args = RecordingArgs {
+                path,
+                heavy_envs,
+                policy,
+                compression: parse_compression(py, compression)?,
+                shard,
+                shard_max_mb,
+                shard_max_episodes,
+                metadata,
+            };
+            self.with_inner(py, |inner| {
+                let (writer, options) = args.open(inner.recorder.is_some())?;
+                inner.recorder = Some(EnvRecorder::new(writer, &inner.env, options)?);
+                Ok(())
+            })
+        })
+    }
+
+    /// Whether a recording is running.
+    #[getter]
+    fn recording(&self) -> bool {
+        self.lock().recorder.is_some()
+    }
+
+    /// The running recording's counters: `episodes`, `steps`, `messages`, `message_bytes`,
+    /// `stall_secs` (None when not recording).
+    fn recording_stats(&self) -> Option<RecordingStats> {
+        self.lock()
+            .recorder
+            .as_ref()
+            .map(|r| recording_stats(r.recorder()))
+    }
+
+    /// Finishes the recording and returns `(files, messages, message_bytes, file_bytes,
+    /// stall_secs)`.
+    fn stop_recording(&self, py: Python<'_>) -> PyResult<RecordingSummary> {
+        guard(py, || {
+            self.with_inner(py, |inner| {
+                recording_summary(inner.recorder.take().map(EnvRecorder::finish))
+            })
+        })
     }
 }

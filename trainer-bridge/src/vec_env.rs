@@ -11,16 +11,14 @@ use pyo3::prelude::*;
 use tripod_env::vec_env::VecBuffers;
 use tripod_env::{AutoresetMode, Seeds, VecEnv, INFO_FIELDS, NUM_JOINTS};
 
-use tripod_datasets::{Recorder, RecorderOptions, WriterOptions};
+use tripod_datasets::Recorder;
 
 use crate::config::parse;
-use crate::datasets::{dataset_error_to_py, parse_compression};
+use crate::datasets::{
+    dataset_error_to_py, parse_compression, recording_stats, recording_summary, RecordingArgs,
+    RecordingStats, RecordingSummary,
+};
 use crate::error::{guard, raise, to_py};
-
-/// `(episodes, steps, messages, message_bytes, stall_secs)`.
-type RecordingStats = (u64, u64, u64, u64, f64);
-/// `(files, messages, message_bytes, file_bytes, stall_secs)`.
-type RecordingSummary = (Vec<String>, u64, u64, u64, f64);
 
 const INFO_DIM: usize = INFO_FIELDS.len();
 
@@ -285,32 +283,19 @@ impl NativeVecEnv {
         metadata: Option<std::collections::BTreeMap<String, String>>,
     ) -> PyResult<()> {
         guard(py, || {
-            let compression = parse_compression(py, compression)?;
+            let args = RecordingArgs {
+                path,
+                heavy_envs,
+                policy,
+                compression: parse_compression(py, compression)?,
+                shard,
+                shard_max_mb,
+                shard_max_episodes,
+                metadata,
+            };
             self.with_inner(py, |inner| {
-                if inner.recorder.is_some() {
-                    return Err(tripod_datasets::Error::Invalid {
-                        name: "recording",
-                        value: path.display().to_string(),
-                        reason: "already recording; call stop_recording first".into(),
-                    });
-                }
-                let opts = WriterOptions::new()
-                    .compression(compression)
-                    .shard_max_bytes(shard_max_mb.map(|m| m << 20));
-                let writer = if shard {
-                    opts.create_shards(&path, "rollout")?
-                } else {
-                    opts.create(&path)?
-                };
-                let mut ro = RecorderOptions::new()
-                    .heavy_envs(heavy_envs)
-                    .policy(policy)
-                    .shard_max_episodes(shard_max_episodes);
-                for (k, v) in metadata.unwrap_or_default() {
-                    ro = ro.metadata(k, v);
-                }
-                let recorder = Recorder::new(writer, &inner.vec, ro)?;
-                inner.recorder = Some(recorder);
+                let (writer, options) = args.open(inner.recorder.is_some())?;
+                inner.recorder = Some(Recorder::new(writer, &inner.vec, options)?);
                 Ok(())
             })
         })
@@ -325,18 +310,7 @@ impl NativeVecEnv {
     /// The running recording's counters: `episodes`, `steps`, `messages`, `message_bytes`,
     /// `stall_secs` (None when not recording).
     fn recording_stats(&self, py: Python<'_>) -> PyResult<Option<RecordingStats>> {
-        self.with_inner(py, |inner| {
-            Ok(inner.recorder.as_ref().map(|r| {
-                let s = r.stats();
-                (
-                    r.episodes_completed(),
-                    r.steps(),
-                    s.messages,
-                    s.message_bytes,
-                    s.stall_secs,
-                )
-            }))
-        })
+        self.with_inner(py, |inner| Ok(inner.recorder.as_ref().map(recording_stats)))
     }
 
     /// Finishes the recording (summary and index written; episodes still running are not part
@@ -344,22 +318,7 @@ impl NativeVecEnv {
     fn stop_recording(&self, py: Python<'_>) -> PyResult<RecordingSummary> {
         guard(py, || {
             self.with_inner(py, |inner| {
-                let r = inner
-                    .recorder
-                    .take()
-                    .ok_or_else(|| tripod_datasets::Error::Invalid {
-                        name: "recording",
-                        value: "none".into(),
-                        reason: "no recording is running".into(),
-                    })?;
-                let s = r.finish()?;
-                Ok((
-                    s.files.iter().map(|f| f.display().to_string()).collect(),
-                    s.stats.messages,
-                    s.stats.message_bytes,
-                    s.file_bytes,
-                    s.stats.stall_secs,
-                ))
+                recording_summary(inner.recorder.take().map(Recorder::finish))
             })
         })
     }

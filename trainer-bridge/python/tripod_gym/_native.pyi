@@ -101,6 +101,22 @@ class NativeEnv:
         NDArray[np.float64],
     ]: ...
     def ground_truth(self) -> dict[str, Any] | None: ...
+    def start_recording(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        heavy_envs: list[int] = ...,
+        policy: str = ...,
+        compression: str = ...,
+        shard: bool = ...,
+        shard_max_mb: int | None = ...,
+        shard_max_episodes: int | None = ...,
+        metadata: dict[str, str] | None = ...,
+    ) -> None: ...
+    @property
+    def recording(self) -> bool: ...
+    def recording_stats(self) -> tuple[int, int, int, int, float] | None: ...
+    def stop_recording(self) -> tuple[list[str], int, int, int, float]: ...
 
 @final
 class NativeVecEnv:

@@ -76,9 +76,11 @@ class Episode:
 
 
 class Recordable:
-    """Recording for the vector envs (:class:`tripod_gym.vector.TripodVectorEnv`,
-    :class:`tripod_gym.sb3.TripodVecEnv`): once started, every reset and step is written by
-    the Rust core inside the same GIL-free call that simulates it."""
+    """Recording for the envs (:class:`tripod_gym.TripodEnv`,
+    :class:`tripod_gym.vector.TripodVectorEnv`, :class:`tripod_gym.sb3.TripodVecEnv`): once
+    started, every reset and step is written by the Rust core inside the same GIL-free call
+    that simulates it. A single env's file is that of a vector of one env (index 0) without
+    autoreset."""
 
     _native: Any
 

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from . import _native
 from .config import build_config, check_seed
+from .datasets import Recordable
 from .errors import ActionDtypeError, ActionShapeError, ConfigError
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
@@ -58,7 +59,7 @@ def _markdown_observation_table(task: str) -> str:
     return "\n".join(rows)
 
 
-class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     r"""The tripod: a ten-link, triradially symmetric three-legged robot (NTNU master thesis,
     2019), simulated in its 15 generalised coordinates (the default ``sim_backend="reduced"``)
     or in rapier3d (``sim_backend="rapier"``), with DC motor models on every joint.
@@ -140,6 +141,11 @@ class TripodEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     Seeding: ``reset(seed=s)`` restarts the env's generator (ChaCha8) from ``s``; a later
     ``reset()`` continues it. Same seed and actions give bit-identical rollouts.
+
+    Recording: ``env.start_recording("run.mcap")`` writes every later reset and step to MCAP
+    (Foxglove's 3D scene, joint states, the RL data; read back by
+    :func:`tripod_gym.datasets.load_episodes`, replayed by ``python -m tripod_gym replay``)
+    until ``env.stop_recording()``; see :class:`tripod_gym.datasets.Recordable`.
 
     ## Version history
     - v0: initial release (tripod-gym 0.1). Before any release the default physics engine
