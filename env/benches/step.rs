@@ -4,7 +4,17 @@
 //! control / 500 Hz physics) on each physics backend and a 64-env batch step on 1 and 2
 //! threads; a summary at the end prints, per backend, the medians as CPU time per physics
 //! step, env steps/s, sim-seconds per CPU-second and the 1 -> 2 thread ratio, and the
-//! reduced-to-rapier speed ratio.
+//! reduced-to-rapier speed ratio. The summary times 1 and 2 threads back to back in each of
+//! 7 rounds and takes the median of the rounds' ratios: a noisy host then slows both sides
+//! of a ratio alike.
+//!
+//! The thread ratio only means something next to what the machine itself gives two
+//! threads: a shared or oversubscribed VM's two vCPUs may not be two cores' worth. The
+//! summary prints two references: pure compute (an integer hash chain, no memory traffic,
+//! nothing shared), and the batch's own envs split by hand over two OS threads (no rayon,
+//! no shared buffers): the most this machine gives this work.
+
+#![allow(missing_docs)] // criterion's macros generate undocumented items
 
 use std::time::Instant;
 
@@ -69,8 +79,8 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-/// Seconds per batch step, median of `reps` timed runs of `steps` steps each.
-fn time_batch(backend: Backend, threads: usize, steps: usize, reps: usize) -> f64 {
+/// A 64-env batch on `threads` threads, reset and warmed up.
+fn batch_env(backend: Backend, threads: usize) -> VecEnv {
     let mut v = VecEnv::new(
         config(backend),
         NUM_ENVS,
@@ -83,32 +93,129 @@ fn time_batch(backend: Backend, threads: usize, steps: usize, reps: usize) -> f6
     for _ in 0..5 {
         v.step(&actions).unwrap();
     }
-    median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
+    v
+}
+
+/// Seconds per batch step over `steps` steps.
+fn time_steps(v: &mut VecEnv, steps: usize) -> f64 {
+    let actions = vec![0.0f32; NUM_ENVS * 9];
+    let t = Instant::now();
+    for _ in 0..steps {
+        v.step(&actions).unwrap();
+    }
+    t.elapsed().as_secs_f64() / steps as f64
+}
+
+/// Seconds per batch step of the same 64 envs stepped without the `VecEnv`: split by hand
+/// into `threads` equal parts, each stepped by its own OS thread in a plain loop. The
+/// perfectly parallel version of the batch's own work: its 1 -> 2 thread ratio is what this
+/// machine allows for this work (shared caches, memory bandwidth, a neighbour's load).
+fn time_hand_split(envs: &mut [TripodEnv], threads: usize, steps: usize) -> f64 {
+    let per = envs.len() / threads;
+    let t = Instant::now();
+    std::thread::scope(|s| {
+        for part in envs.chunks_mut(per) {
+            s.spawn(move || {
+                let mut obs = vec![0.0; part[0].observation_dim()];
+                let mut terms = vec![0.0; part[0].reward_terms().len()];
                 for _ in 0..steps {
-                    v.step(&actions).unwrap();
+                    for env in part.iter_mut() {
+                        let out = env.step(&[0.0; 9], &mut obs, &mut terms).unwrap();
+                        if out.terminated || out.truncated {
+                            env.reset(None, &mut obs).unwrap();
+                        }
+                    }
                 }
-                t.elapsed().as_secs_f64() / steps as f64
+            });
+        }
+    });
+    t.elapsed().as_secs_f64() / steps as f64
+}
+
+fn hand_split_envs(backend: Backend) -> Vec<TripodEnv> {
+    (0..NUM_ENVS)
+        .map(|i| {
+            let mut env = TripodEnv::new(config(backend)).unwrap();
+            let mut obs = vec![0.0; env.observation_dim()];
+            env.reset(Some(i as u64), &mut obs).unwrap();
+            env
+        })
+        .collect()
+}
+
+/// Seconds for `jobs` runs of a dependent integer hash chain (pure compute: no memory
+/// traffic, nothing shared), spread over `threads` threads.
+fn hash_chain_secs(jobs: usize, threads: usize) -> f64 {
+    fn chain(n: u64) -> u64 {
+        let mut x = 1u64;
+        for _ in 0..n {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            x ^= x >> 17;
+        }
+        x
+    }
+    const N: u64 = 100_000_000;
+    let t = Instant::now();
+    std::thread::scope(|s| {
+        let per_thread = jobs / threads;
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                // Distinct inputs per job: one pure chain run twice could be computed once.
+                s.spawn(move || {
+                    (0..per_thread)
+                        .map(|j| chain(std::hint::black_box(N + (t * per_thread + j) as u64)))
+                        .fold(0, u64::wrapping_add)
+                })
             })
-            .collect(),
-    )
+            .collect();
+        for h in handles {
+            std::hint::black_box(h.join().unwrap());
+        }
+    });
+    t.elapsed().as_secs_f64()
 }
 
 fn summary(_: &mut Criterion) {
     let cfg = EnvConfig::default();
     let control_dt = cfg.sim.control_dt_secs();
     let physics_per_control = cfg.sim.control_decimation as f64;
-    println!("\n== tripod-env speed summary (medians of 7 runs, 64 envs, zero actions) ==");
+    println!(
+        "\n== tripod-env speed summary (64 envs, zero actions; medians of 7 rounds, each \
+         round timing 1 and 2 threads back to back) =="
+    );
+    // The machine's own two-thread ceiling, measured in the same interleaved way.
+    let ceiling = median(
+        (0..7)
+            .map(|_| hash_chain_secs(2, 1) / hash_chain_secs(2, 2))
+            .collect(),
+    );
+    println!(
+        "machine: perfectly parallel work (an integer hash chain) runs {ceiling:.2}x faster on \
+         2 threads than on 1 (2.00 on two idle cores)"
+    );
     let mut per_physics = Vec::new();
     for backend in BACKENDS {
         let steps = match backend {
             Backend::Reduced => 100,
             Backend::Rapier => 20,
         };
-        let one = time_batch(backend, 1, steps, 7);
-        let two = time_batch(backend, 2, steps, 7);
+        let (mut single, mut dual) = (batch_env(backend, 1), batch_env(backend, 2));
+        let mut by_hand = hand_split_envs(backend);
+        let (mut ones, mut twos, mut ratios, mut hand) = (vec![], vec![], vec![], vec![]);
+        for _ in 0..7 {
+            let one = time_steps(&mut single, steps);
+            let two = time_steps(&mut dual, steps);
+            ones.push(one);
+            twos.push(two);
+            ratios.push(one / two);
+            hand.push(
+                time_hand_split(&mut by_hand, 1, steps) / time_hand_split(&mut by_hand, 2, steps),
+            );
+        }
+        let (one, two, ratio) = (median(ones), median(twos), median(ratios));
+        let hand = median(hand);
         let per_env_step = one / NUM_ENVS as f64;
         per_physics.push(per_env_step / physics_per_control);
         println!("{backend:?} backend:");
@@ -126,9 +233,9 @@ fn summary(_: &mut Criterion) {
             control_dt / per_env_step
         );
         println!(
-            "  64 envs, 2 threads: {:.0} env steps/s; speed-up 1 -> 2 threads: {:.2}x",
+            "  64 envs, 2 threads: {:.0} env steps/s; speed-up 1 -> 2 threads: {ratio:.2}x; \
+             the same envs split by hand over 2 OS threads: {hand:.2}x",
             NUM_ENVS as f64 / two,
-            one / two
         );
     }
     println!(
