@@ -234,6 +234,38 @@ def test_single_gymnasium_env_records_loads_and_replays(tmp_path: Path) -> None:
     env.close()
 
 
+@pytest.mark.parametrize("kind", ["env", "vector", "sb3"])
+def test_close_finishes_a_running_recording(tmp_path: Path, kind: str) -> None:
+    from tripod_gym import TripodEnv
+
+    path = tmp_path / f"{kind}.mcap"
+    if kind == "env":
+        env = TripodEnv(task="stand")
+        env.start_recording(path)
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(np.zeros(9, np.float32))
+    elif kind == "vector":
+        env = TripodVectorEnv(2, task="stand")
+        env.start_recording(path)
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(np.zeros((2, 9), np.float32))
+    else:
+        env = TripodVecEnv(2, task="stand")
+        env.start_recording(path)
+        env.reset()
+        for _ in range(5):
+            env.step(np.zeros((2, 9), np.float32))
+    env.close()
+    assert not env.recording
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None  # finished, not truncated
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts["/rl/step"] == 5
+
+
 def test_foxglove_scene_and_transforms_describe_the_robot(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     _record(path, steps=20)

@@ -80,7 +80,7 @@ class Recordable:
     :class:`tripod_gym.vector.TripodVectorEnv`, :class:`tripod_gym.sb3.TripodVecEnv`): once
     started, every reset and step is written by the Rust core inside the same GIL-free call
     that simulates it. A single env's file is that of a vector of one env (index 0) without
-    autoreset."""
+    autoreset. ``close()`` finishes a recording still running."""
 
     _native: Any
 
@@ -113,6 +113,11 @@ class Recordable:
         if s is None:
             return None
         return dict(zip(("episodes", "steps", "messages", "message_bytes", "stall_secs"), s))
+
+    def _finish_recording(self) -> None:
+        """`close()` finishes a running recording, so its file is complete."""
+        if getattr(self, "_native", None) is not None and self.recording:
+            self.stop_recording()
 
     def stop_recording(self) -> dict[str, Any]:
         """Finishes the files (summary and index); returns ``files``, ``messages``,

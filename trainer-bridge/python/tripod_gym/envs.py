@@ -224,6 +224,10 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not; call
     # reset() after unpickling.
+    def close(self) -> None:
+        self._finish_recording()
+        super().close()
+
     def __getstate__(self) -> dict[str, Any]:
         return {"config_toml": self.config_toml, "init_args": self._init_args}
 

@@ -169,7 +169,7 @@ class TripodVecEnv(Recordable, VecEnv):
         return obs, rewards, dones, infos
 
     def close(self) -> None:
-        return None
+        self._finish_recording()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]

@@ -203,6 +203,9 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
             infos["_final_info"] = has_final.copy()
         return obs, rewards.astype(np.float64), terminated, truncated, infos
 
+    def close_extras(self, **kwargs: Any) -> None:
+        self._finish_recording()
+
     def __getstate__(self) -> dict[str, Any]:
         return {"init_args": self._init_args, "config_toml": self.config_toml}
 
