@@ -11,7 +11,9 @@ use crate::config::{ActionBounds, EnvConfig};
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, Motor, MotorCommand};
 use crate::observation::{build_observation, ObservationLayout};
-use crate::physics::{self, InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState};
+use crate::physics::{
+    self, InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState, StateDetail,
+};
 use crate::randomization::{sample_episode, EpisodeParams};
 use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS, NUM_LEGS};
 use crate::sensors::{read_sensors, SensorReadings};
@@ -454,6 +456,13 @@ impl TripodEnv {
                 .commands
                 .pop_front()
                 .expect("queue holds latency + 1 commands");
+            // The last two physics steps update the full state: the observation reads the
+            // last, and the leg loads difference the two.
+            physics.set_state_detail(if k + 2 >= decimation {
+                StateDetail::Full
+            } else {
+                StateDetail::MotorLoop
+            });
             let result = catch_unwind(AssertUnwindSafe(|| {
                 let (drive, power) = self.drive(&applied, physics.state());
                 physics.step(&drive, if k == 0 { push } else { None });

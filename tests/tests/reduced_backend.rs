@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use tripod_env::physics::reduced::dynamics::VecV;
 use tripod_env::physics::reduced::ReducedBackend;
-use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, PhysicsParams};
+use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, PhysicsParams, StateDetail};
 use tripod_env::robot::JointLimits;
 use tripod_env::{Backend, EnvConfig, RobotModel, TripodEnv, NUM_JOINTS};
 use tripod_tests::{nominal_joint_angles, rigid_robot_config, validation_config};
@@ -62,6 +62,82 @@ fn energy_is_conserved_in_free_flight() {
 
 /// A random pre-impact state: the platform near standing height, tilted a little, joints
 /// near the nominal pose, a random velocity that brings foot `touching` down.
+#[test]
+fn motor_loop_detail_changes_no_state_the_env_reads() {
+    // The env steps the physics with StateDetail::MotorLoop except for the last two steps of
+    // each control step. The dynamics must not depend on it: at every control boundary the
+    // whole state (leg loads' finite difference included) equals, bit for bit, that of a
+    // backend that kept every field up to date, through stance, impacts and lift-off.
+    let cfg = validation_config();
+    let params = PhysicsParams::from_config(&cfg);
+    let q = nominal_joint_angles(&cfg);
+    let init = InitialState {
+        world_from_base: Isometry3::translation(0.0, 0.0, 0.02),
+        joint_pos_rad: q,
+        linvel_in_world_m_per_s: Vector3::new(0.1, 0.0, -0.3),
+    };
+    let mut full = ReducedBackend::new(&params, &init);
+    // Drop from just above standing height: the feet at 1 cm.
+    let lowest = full
+        .state()
+        .foot_pos_in_world_m
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::MAX, f64::min);
+    let init = InitialState {
+        world_from_base: Isometry3::translation(0.0, 0.0, 0.02 - lowest + 0.01),
+        ..init
+    };
+    let mut full = ReducedBackend::new(&params, &init);
+    let mut lean = ReducedBackend::new(&params, &init);
+    let decimation = cfg.sim.control_decimation;
+    let (mut loaded, mut airborne) = (0, 0);
+    for control in 0..300 {
+        for k in 0..decimation {
+            // Torques that rock the legs: feet land, slide and lift.
+            let t = (control * decimation + k) as f64 * cfg.sim.physics_dt_secs;
+            let drive = JointDrive {
+                torque_nm: std::array::from_fn(|j| 1.5 * (7.0 * t + j as f64).sin()),
+                damping_nm_s_per_rad: [0.05; NUM_JOINTS],
+            };
+            lean.set_state_detail(if k + 2 >= decimation {
+                StateDetail::Full
+            } else {
+                StateDetail::MotorLoop
+            });
+            full.step(&drive, None);
+            lean.step(&drive, None);
+            let (a, b) = (full.state(), lean.state());
+            // The motor loop's fields are exact at every physics step.
+            assert_eq!(a.joint_pos_rad, b.joint_pos_rad);
+            assert_eq!(a.joint_vel_rad_per_s, b.joint_vel_rad_per_s);
+            assert_eq!(a.world_from_base, b.world_from_base);
+            assert_eq!(
+                a.base_linvel_in_world_m_per_s,
+                b.base_linvel_in_world_m_per_s
+            );
+            assert_eq!(
+                a.base_angvel_in_world_rad_per_s,
+                b.base_angvel_in_world_rad_per_s
+            );
+            assert_eq!(a.foot_normal_force_n, b.foot_normal_force_n);
+            for f in a.foot_normal_force_n {
+                if f > 0.0 {
+                    loaded += 1;
+                } else {
+                    airborne += 1;
+                }
+            }
+        }
+        assert_eq!(full.state(), lean.state(), "control step {control}");
+    }
+    // Both contact states occurred (feet loaded, and feet in the air).
+    assert!(
+        loaded > 100 && airborne > 100,
+        "{loaded} loaded, {airborne} airborne foot-steps"
+    );
+}
+
 fn impact_state(
     backend: &mut ReducedBackend,
     cfg: &EnvConfig,

@@ -163,6 +163,20 @@ pub struct JointDrive {
     pub damping_nm_s_per_rad: [f64; NUM_JOINTS],
 }
 
+/// How much of [`RobotState`] the next physics steps bring up to date.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StateDetail {
+    /// Every field (the default).
+    #[default]
+    Full,
+    /// What the motor loop reads between control steps and the sanity check needs: time,
+    /// platform pose and velocity, joint angles and velocities, foot normal forces. Link
+    /// poses, foot positions and velocities, the centre of mass, leg loads and the body
+    /// contact flag keep their last full values. The env asks for it on the physics steps
+    /// inside a control step whose state nobody reads; the dynamics are the same either way.
+    MotorLoop,
+}
+
 /// A physics engine stepping one tripod.
 pub trait PhysicsBackend: Send {
     /// Advances one physics step with these joint drives and an optional impulse on the
@@ -170,6 +184,11 @@ pub trait PhysicsBackend: Send {
     fn step(&mut self, drive: &JointDrive, base_impulse_ns: Option<Vector3<f64>>);
     /// The state after the last step (or the initial state).
     fn state(&self) -> &RobotState;
+    /// How much of the state the following steps update (default: [`StateDetail::Full`]).
+    /// A backend for which the full state costs nothing extra may ignore it.
+    fn set_state_detail(&mut self, detail: StateDetail) {
+        let _ = detail;
+    }
 }
 
 /// Builds the configured backend in its initial state.

@@ -47,7 +47,7 @@ use self::contact::{Problem, RowKind, MAX_ROWS};
 use self::dynamics::{
     integrate_base, point_jacobian, Kinematics, MassFactor, MatV, TreeModel, VecV, NV,
 };
-use super::{InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState};
+use super::{InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState, StateDetail};
 use crate::robot::{JOINTS_PER_LEG, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
 /// Contact points: three feet, three knees, the platform's lowest rim point.
@@ -166,6 +166,7 @@ pub struct ReducedBackend {
     /// The last step's bias `h`, the next step's predictor.
     bias_prev: Option<VecV>,
     state: RobotState,
+    detail: StateDetail,
 }
 
 impl ReducedBackend {
@@ -231,6 +232,7 @@ impl ReducedBackend {
             prev_com_vel: [Vector3::zeros(); NUM_LINKS],
             bias_prev: None,
             state: RobotState::default(),
+            detail: StateDetail::Full,
         };
         backend.prev_com_vel = backend.com_velocities();
         backend.read_state(&[Vector3::zeros(); NUM_POINTS], false);
@@ -297,6 +299,24 @@ impl ReducedBackend {
             let low = o.z + (self.hip_length_m * ex.z).min(0.0) - hw * (ey.z.abs() + ez.z.abs());
             low < 0.0
         })
+    }
+
+    /// [`StateDetail::MotorLoop`]'s part of [`Self::read_state`], without the end-of-step
+    /// kinematics (`self.kin` is left at mid-step).
+    fn read_motor_state(&mut self, contact_force_n: &[Vector3<f64>; NUM_POINTS]) {
+        let s = &mut self.state;
+        s.world_from_base = self.world_from_base;
+        // The same matrix product as the full path, so these fields match it bit for bit.
+        let r0 = *self.world_from_base.rotation.to_rotation_matrix().matrix();
+        s.base_linvel_in_world_m_per_s = r0 * Vector3::new(self.v[0], self.v[1], self.v[2]);
+        s.base_angvel_in_world_rad_per_s = r0 * Vector3::new(self.v[3], self.v[4], self.v[5]);
+        s.joint_pos_rad = self.joint_pos_rad;
+        for j in 0..NUM_JOINTS {
+            s.joint_vel_rad_per_s[j] = self.v[6 + j];
+        }
+        for leg in 0..NUM_LEGS {
+            s.foot_normal_force_n[leg] = contact_force_n[leg].z;
+        }
     }
 
     fn read_state(&mut self, contact_force_n: &[Vector3<f64>; NUM_POINTS], after_step: bool) {
@@ -606,14 +626,23 @@ impl PhysicsBackend for ReducedBackend {
             self.joint_pos_rad[j] += half * v_pos[6 + j];
         }
         self.v = v_new;
-        self.tree.update_pose_kinematics(
-            &mut self.kin,
-            &self.world_from_base,
-            &self.joint_pos_rad,
-            &self.v,
-        );
         self.state.time_secs += dt;
-        self.read_state(&contact_force_n, true);
+        match self.detail {
+            StateDetail::Full => {
+                self.tree.update_pose_kinematics(
+                    &mut self.kin,
+                    &self.world_from_base,
+                    &self.joint_pos_rad,
+                    &self.v,
+                );
+                self.read_state(&contact_force_n, true);
+            }
+            StateDetail::MotorLoop => self.read_motor_state(&contact_force_n),
+        }
+    }
+
+    fn set_state_detail(&mut self, detail: StateDetail) {
+        self.detail = detail;
     }
 
     fn state(&self) -> &RobotState {
