@@ -71,6 +71,19 @@ impl RecorderOptions {
         self
     }
 
+    /// Checks the options against a batch of `num_envs` envs (every heavy env exists), as
+    /// [`Recorder::new`] does: call it before creating the file to fail without one.
+    pub fn check(&self, num_envs: usize) -> Result<()> {
+        match self.heavy_envs.iter().find(|&&i| i >= num_envs) {
+            Some(&i) => Err(Error::Invalid {
+                name: "heavy_envs",
+                value: i.to_string(),
+                reason: format!("the vector has {num_envs} envs"),
+            }),
+            None => Ok(()),
+        }
+    }
+
     /// One more entry of the recording's metadata record.
     pub fn metadata(mut self, key: impl Into<String>, value: impl Into<String>) -> Self {
         self.extra_metadata.insert(key.into(), value.into());
@@ -163,20 +176,7 @@ pub struct EnvRecorder {
 impl EnvRecorder {
     /// Registers the channels and writes the metadata, as [`Recorder::new`].
     pub fn new(writer: RolloutWriter, env: &TripodEnv, options: RecorderOptions) -> Result<Self> {
-        let (d, k) = (env.observation_dim(), env.reward_terms().len());
-        let buffers = VecBuffers {
-            observations: vec![0.0; d],
-            rewards: vec![0.0],
-            terminated: vec![false],
-            truncated: vec![false],
-            physics_fault: vec![false],
-            reward_terms: vec![0.0; k],
-            final_observations: vec![0.0; d],
-            has_final: vec![false],
-            reset_in_step: vec![false],
-            info: vec![0.0; INFO_DIM],
-            final_info: vec![0.0; INFO_DIM],
-        };
+        let buffers = VecBuffers::zeroed(1, env.observation_dim(), env.reward_terms().len());
         let recorder = Recorder::new(
             writer,
             &Single {
@@ -290,15 +290,7 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<Self> {
         let n = vec.num_envs();
-        for &i in &options.heavy_envs {
-            if i >= n {
-                return Err(Error::Invalid {
-                    name: "heavy_envs",
-                    value: i.to_string(),
-                    reason: format!("the vector has {n} envs"),
-                });
-            }
-        }
+        options.check(n)?;
         let set = schema::file_descriptor_set();
         let ours = |m: &str| SchemaDef::protobuf(schema::schema_name(m), set);
         let step_channel = writer.add_channel(schema::TOPIC_STEP, ours("VecStep"))?;

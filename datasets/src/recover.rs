@@ -39,7 +39,8 @@ pub fn recover(input: impl AsRef<Path>, output: impl AsRef<Path>) -> Result<Reco
     let out_err = Error::mcap_write(output);
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
-        .compression_level(1)
+        // The writer's default level (see `Compression::ZSTD_DEFAULT_LEVEL` on the cast).
+        .compression_level(crate::Compression::ZSTD_DEFAULT_LEVEL as u32)
         .create(BufWriter::new(file))
         .map_err(out_err)?;
     let mut report = RecoverReport::default();

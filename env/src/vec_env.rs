@@ -69,6 +69,26 @@ pub struct VecBuffers {
     pub final_info: Vec<f64>,
 }
 
+impl VecBuffers {
+    /// Buffers for `num_envs` envs of `obs_dim` observations and `num_terms` reward terms,
+    /// all zero.
+    pub fn zeroed(num_envs: usize, obs_dim: usize, num_terms: usize) -> Self {
+        Self {
+            observations: vec![0.0; num_envs * obs_dim],
+            rewards: vec![0.0; num_envs],
+            terminated: vec![false; num_envs],
+            truncated: vec![false; num_envs],
+            physics_fault: vec![false; num_envs],
+            reward_terms: vec![0.0; num_envs * num_terms],
+            final_observations: vec![0.0; num_envs * obs_dim],
+            has_final: vec![false; num_envs],
+            reset_in_step: vec![false; num_envs],
+            info: vec![0.0; num_envs * INFO_DIM],
+            final_info: vec![0.0; num_envs * INFO_DIM],
+        }
+    }
+}
+
 enum Executor {
     Global,
     Pool(rayon::ThreadPool),
@@ -142,19 +162,7 @@ impl VecEnv {
             .collect::<Result<Vec<_>>>()?;
         let obs_dim = envs[0].observation_dim();
         let num_terms = envs[0].reward_terms().len();
-        let buffers = VecBuffers {
-            observations: vec![0.0; num_envs * obs_dim],
-            rewards: vec![0.0; num_envs],
-            terminated: vec![false; num_envs],
-            truncated: vec![false; num_envs],
-            physics_fault: vec![false; num_envs],
-            reward_terms: vec![0.0; num_envs * num_terms],
-            final_observations: vec![0.0; num_envs * obs_dim],
-            has_final: vec![false; num_envs],
-            reset_in_step: vec![false; num_envs],
-            info: vec![0.0; num_envs * INFO_DIM],
-            final_info: vec![0.0; num_envs * INFO_DIM],
-        };
+        let buffers = VecBuffers::zeroed(num_envs, obs_dim, num_terms);
         Ok(Self {
             envs,
             executor,

@@ -186,6 +186,9 @@ def test_step_fast_path_equals_the_protobuf_decoder(tmp_path: Path) -> None:
         at = end
     reordered = raw[:7] + [b"".join(reversed(pieces))] + raw[8:]
     assert ds._steps_fast(reordered, layout) is None
+    # A head that is a bare tag (no varint value) is not a valid message: declined too.
+    tail = len(raw[0]) - ds._wire_fields(raw[0])[0][3]
+    assert ds._steps_fast(raw[:3] + [b"\x08" + raw[3][-tail:]] + raw[4:], layout) is None
     again = ds._steps_decoded(path, reordered, cls.FromString, layout)
     np.testing.assert_array_equal(again["observations"], slow["observations"])
 
@@ -438,6 +441,13 @@ def test_unwritable_paths_fail_before_stepping(tmp_path: Path) -> None:
         with pytest.raises(TripodIOError, match="space"):
             venv.start_recording("/dev/full")
     assert not venv.recording
+    # Bad options fail before a file exists (a stray empty file would break a shard folder).
+    from tripod_gym import TripodEnv
+    from tripod_gym.errors import ConfigError
+    for env in (venv, TripodEnv(task="stand")):
+        with pytest.raises(ConfigError, match="heavy_envs"):
+            env.start_recording(tmp_path / "bad.mcap", heavy_envs=[5])
+        assert not (tmp_path / "bad.mcap").exists() and not env.recording
 
 
 def test_to_minari_round_trips(tmp_path: Path) -> None:

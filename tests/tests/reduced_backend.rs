@@ -60,8 +60,6 @@ fn energy_is_conserved_in_free_flight() {
     assert!(worst < 1e-3 * e0, "energy drifted by {worst} J of {e0} J");
 }
 
-/// A random pre-impact state: the platform near standing height, tilted a little, joints
-/// near the nominal pose, a random velocity that brings foot `touching` down.
 #[test]
 fn motor_loop_detail_changes_no_state_the_env_reads() {
     // The env steps the physics with StateDetail::MotorLoop except for the last two steps of
@@ -76,7 +74,7 @@ fn motor_loop_detail_changes_no_state_the_env_reads() {
         joint_pos_rad: q,
         linvel_in_world_m_per_s: Vector3::new(0.1, 0.0, -0.3),
     };
-    let mut full = ReducedBackend::new(&params, &init);
+    let probe = ReducedBackend::new(&params, &init);
     // Drop from just above standing height: the feet at 1 cm.
     let lowest = full
         .state()
@@ -138,6 +136,8 @@ fn motor_loop_detail_changes_no_state_the_env_reads() {
     );
 }
 
+/// A random pre-impact state: the platform near standing height, tilted a little, joints
+/// near the nominal pose, a random velocity that brings foot `touching` down.
 fn impact_state(
     backend: &mut ReducedBackend,
     cfg: &EnvConfig,

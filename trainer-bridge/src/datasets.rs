@@ -44,9 +44,14 @@ pub struct RecordingArgs {
 }
 
 impl RecordingArgs {
-    /// Creates the file (or the shard directory): a bad path fails here, before any step.
-    /// `recording`: one is already running (an error).
-    pub fn open(self, recording: bool) -> Result<(RolloutWriter, RecorderOptions), Error> {
+    /// Creates the file (or the shard directory) for a batch of `num_envs` envs: a bad path
+    /// or bad options fail here, before any step and without leaving a file. `recording`:
+    /// one is already running (an error).
+    pub fn open(
+        self,
+        recording: bool,
+        num_envs: usize,
+    ) -> Result<(RolloutWriter, RecorderOptions), Error> {
         if recording {
             return Err(Error::Invalid {
                 name: "recording",
@@ -54,6 +59,14 @@ impl RecordingArgs {
                 reason: "already recording; call stop_recording first".into(),
             });
         }
+        let mut ro = RecorderOptions::new()
+            .heavy_envs(self.heavy_envs)
+            .policy(self.policy)
+            .shard_max_episodes(self.shard_max_episodes);
+        for (k, v) in self.metadata.unwrap_or_default() {
+            ro = ro.metadata(k, v);
+        }
+        ro.check(num_envs)?;
         let opts = WriterOptions::new()
             .compression(self.compression)
             .shard_max_bytes(self.shard_max_mb.map(|m| m << 20));
@@ -62,13 +75,6 @@ impl RecordingArgs {
         } else {
             opts.create(&self.path)?
         };
-        let mut ro = RecorderOptions::new()
-            .heavy_envs(self.heavy_envs)
-            .policy(self.policy)
-            .shard_max_episodes(self.shard_max_episodes);
-        for (k, v) in self.metadata.unwrap_or_default() {
-            ro = ro.metadata(k, v);
-        }
         Ok((writer, ro))
     }
 }

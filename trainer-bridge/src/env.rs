@@ -217,7 +217,7 @@ impl NativeEnv {
                 metadata,
             };
             self.with_inner(py, |inner| {
-                let (writer, options) = args.open(inner.recorder.is_some())?;
+                let (writer, options) = args.open(inner.recorder.is_some(), 1)?;
                 inner.recorder = Some(EnvRecorder::new(writer, &inner.env, options)?);
                 Ok(())
             })

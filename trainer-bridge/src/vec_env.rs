@@ -294,7 +294,8 @@ impl NativeVecEnv {
                 metadata,
             };
             self.with_inner(py, |inner| {
-                let (writer, options) = args.open(inner.recorder.is_some())?;
+                let (writer, options) =
+                    args.open(inner.recorder.is_some(), inner.vec.num_envs())?;
                 inner.recorder = Some(Recorder::new(writer, &inner.vec, options)?);
                 Ok(())
             })

@@ -169,11 +169,14 @@ pub enum StateDetail {
     /// Every field (the default).
     #[default]
     Full,
-    /// What the motor loop reads between control steps and the sanity check needs: time,
-    /// platform pose and velocity, joint angles and velocities, foot normal forces. Link
-    /// poses, foot positions and velocities, the centre of mass, leg loads and the body
-    /// contact flag keep their last full values. The env asks for it on the physics steps
-    /// inside a control step whose state nobody reads; the dynamics are the same either way.
+    /// What the motor loop reads between control steps: time, platform pose and velocity,
+    /// joint angles and velocities, foot normal forces. Link poses, foot positions and
+    /// velocities, the centre of mass, leg loads and the body contact flag keep their last
+    /// full values (so [`RobotState::is_sane`] checks those as of then; they follow from the
+    /// pose and joints it does check). The env asks for it on the physics steps inside a
+    /// control step whose state nobody reads; the dynamics are the same either way. A
+    /// backend's own analysis methods (a reduced backend's Jacobians, energy) expect a
+    /// [`StateDetail::Full`] step.
     MotorLoop,
 }
 

@@ -92,7 +92,11 @@ class Recordable:
         """Records to the MCAP file `path` (with `shard`, a directory of
         ``rollout-NNNNN.mcap`` shards split by size or episode count). `heavy_envs`: envs
         with the 3D scene, link transforms, joint states and foot forces (default: env 0).
-        `policy`: the policy's identity, kept in the metadata. `compression`: ``zstd`` (level
+        `policy`: the policy's identity, kept in the metadata. After ``gymnasium.make``, call
+        it on ``env.unwrapped`` (gymnasium's wrappers do not forward it), and limit episodes
+        with ``task_max_episode_steps``: a ``max_episode_steps`` wrapper truncates outside
+        the env, so the recording never sees those episodes end (they are left out of the
+        dataset). `compression`: ``zstd`` (level
         -1, the fastest to read back), ``zstd:LEVEL``, ``lz4`` or ``none``. The file is created now, so a
         bad path fails before any simulation. Episodes in progress when recording starts
         are not recorded; the first reset after it starts them."""
@@ -115,7 +119,8 @@ class Recordable:
         return dict(zip(("episodes", "steps", "messages", "message_bytes", "stall_secs"), s))
 
     def _finish_recording(self) -> None:
-        """`close()` finishes a running recording, so its file is complete."""
+        """`close()` finishes a running recording, so its file is complete (a failure to
+        finish it, such as a full disk, is raised: the data is not complete)."""
         if getattr(self, "_native", None) is not None and self.recording:
             self.stop_recording()
 
@@ -142,10 +147,10 @@ def recording_files(path: str | Path) -> list[Path]:
 
 def _reader(f: Any, path: Path) -> Any:
     from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
 
     try:
-        return make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        # Messages are decoded per channel in `_read_file` (and /rl/step mostly not at all).
+        return make_reader(f, validate_crcs=True)
     except Exception as e:  # the mcap package raises several unrelated types
         raise CorruptRecordingError(f"{path}: not a readable MCAP file: {e}", path=str(path)) from e
 
@@ -273,6 +278,8 @@ def _wire_fields(b: bytes) -> list[tuple[int, int, int, int]] | None:
         while i < len(b):
             tag, i = _varint(b, i)
             field, wt = tag >> 3, tag & 7
+            if field == 0:
+                return None  # not a valid field number
             if wt == 0:
                 j = i
                 _, i = _varint(b, i)
@@ -330,8 +337,10 @@ def _steps_fast(raw: list[bytes], layout: dict[str, tuple[str, tuple[int, ...]]]
     mat = np.empty((len(raw), tail), np.uint8)
     for r, b in enumerate(raw):
         h = len(b) - tail
-        # The head is only the step's varint: tag 0x08, continuation bits on all but its last.
-        if h < 0 or (h and (b[0] != 0x08 or b[h - 1] >= 0x80 or any(c < 0x80 for c in b[1:h - 1]))):
+        # The head is only the step's field: tag 0x08 and a varint of 1-10 bytes, continuation
+        # bits on all but its last.
+        if h < 0 or h == 1 or h > 11 or (
+                h and (b[0] != 0x08 or b[h - 1] >= 0x80 or any(c < 0x80 for c in b[1:h - 1]))):
             return None
         mat[r] = np.frombuffer(b, np.uint8, tail, h)
     const = np.flatnonzero(~varying)

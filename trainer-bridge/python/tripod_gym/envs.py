@@ -222,12 +222,14 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         c = self._native.command
         return (c[0], c[1], c[2])
 
+    def close(self) -> None:
+        try:
+            self._finish_recording()
+        finally:
+            super().close()
+
     # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not; call
     # reset() after unpickling.
-    def close(self) -> None:
-        self._finish_recording()
-        super().close()
-
     def __getstate__(self) -> dict[str, Any]:
         return {"config_toml": self.config_toml, "init_args": self._init_args}
 

@@ -301,12 +301,12 @@ impl ReducedBackend {
         })
     }
 
-    /// [`StateDetail::MotorLoop`]'s part of [`Self::read_state`], without the end-of-step
-    /// kinematics (`self.kin` is left at mid-step).
+    /// [`StateDetail::MotorLoop`]'s part of [`Self::read_state`]: it needs no end-of-step
+    /// kinematics (`self.kin` may be at mid-step).
     fn read_motor_state(&mut self, contact_force_n: &[Vector3<f64>; NUM_POINTS]) {
         let s = &mut self.state;
         s.world_from_base = self.world_from_base;
-        // The same matrix product as the full path, so these fields match it bit for bit.
+        // The matrix `update_kinematics` takes as the platform's world rotation.
         let r0 = *self.world_from_base.rotation.to_rotation_matrix().matrix();
         s.base_linvel_in_world_m_per_s = r0 * Vector3::new(self.v[0], self.v[1], self.v[2]);
         s.base_angvel_in_world_rad_per_s = r0 * Vector3::new(self.v[3], self.v[4], self.v[5]);
@@ -323,16 +323,11 @@ impl ReducedBackend {
         let com_vel = self.com_velocities();
         let platform_force = contact_force_n[NUM_POINTS - 1].z;
         let body_contact = after_step && (platform_force > 1e-6 || self.hips_below_ground());
+        // Pose, velocities, joints, foot normal forces: the fields both details share.
+        self.read_motor_state(contact_force_n);
         let kin = &self.kin;
         let s = &mut self.state;
-        s.world_from_base = self.world_from_base;
         let r0 = &kin.world_rot[0];
-        s.base_linvel_in_world_m_per_s = r0 * kin.vel_lin[0];
-        s.base_angvel_in_world_rad_per_s = r0 * kin.vel_ang[0];
-        s.joint_pos_rad = self.joint_pos_rad;
-        for j in 0..NUM_JOINTS {
-            s.joint_vel_rad_per_s[j] = self.v[6 + j];
-        }
         let mut com = Vector3::zeros();
         let mut mass = 0.0;
         for link in 0..NUM_LINKS {
@@ -354,7 +349,6 @@ impl ReducedBackend {
             s.foot_pos_in_world_m[leg] = kin.world_pos[spec.link] + rot * spec.centre_in_link;
             s.foot_vel_in_world_m_per_s[leg] =
                 kin.point_velocity_in_world(spec.link, &spec.centre_in_link);
-            s.foot_normal_force_n[leg] = contact_force_n[leg].z;
             if after_step {
                 // Weight cell, as in the rapier backend: Newton's second law on the leg's
                 // links; here the ground force includes friction (and a knee contact).
