@@ -76,7 +76,7 @@ fn motor_loop_detail_changes_no_state_the_env_reads() {
     };
     let probe = ReducedBackend::new(&params, &init);
     // Drop from just above standing height: the feet at 1 cm.
-    let lowest = full
+    let lowest = probe
         .state()
         .foot_pos_in_world_m
         .iter()
