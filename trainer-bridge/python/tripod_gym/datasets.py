@@ -243,7 +243,7 @@ def load_episodes(path: str | Path | Iterable[str | Path]) -> Iterator[Episode]:
             yield from _read_file(p, reader, info, partial)
 
 
-# /rl/step's byte fields (tripod_gym.VecStep): field number -> (name, dtype, shape per env).
+# /rl/step's byte fields (tripod_gym.VecStep): field number -> array name.
 _STEP_BYTES = {7: "episode_ids", 8: "transition", 9: "actions", 10: "observations",
                11: "rewards", 12: "reward_terms", 13: "terminated", 14: "truncated",
                15: "physics_fault", 16: "infos"}
@@ -255,6 +255,10 @@ def _step_layout(n: int, d: int, a: int, k: int, ni: int) -> dict[str, tuple[str
             "rewards": ("<f4", (n,)), "reward_terms": ("<f4", (n, k)),
             "terminated": ("u1", (n,)), "truncated": ("u1", (n,)),
             "physics_fault": ("u1", (n,)), "infos": ("<f8", (n, ni))}
+
+
+def _nbytes(dtype: str, shape: tuple[int, ...]) -> int:
+    return np.dtype(dtype).itemsize * int(np.prod(shape))
 
 
 def _varint(b: bytes, i: int) -> tuple[int, int]:
@@ -299,8 +303,8 @@ def _wire_fields(b: bytes) -> list[tuple[int, int, int, int]] | None:
 
 
 def _steps_fast(raw: list[bytes], layout: dict[str, tuple[str, tuple[int, ...]]]) -> Any:
-    """The /rl/step messages as one numpy record array (a field per VecStep array, shaped
-    (steps, N, ...)), without the protobuf decoder: every message has the same fields of the
+    """The /rl/step messages' arrays by name, shaped (steps, N, ...): fields of one numpy
+    record array, read without the protobuf decoder: every message has the same fields of the
     same sizes, so after the varint `step` (field 1, first) every message is the same bytes
     layout. The layout is read off the first message and checked against every message (tags,
     lengths and the constant scalars must be byte-identical); each message is then one copy
@@ -325,14 +329,14 @@ def _steps_fast(raw: list[bytes], layout: dict[str, tuple[str, tuple[int, ...]]]
         if name is None:
             continue
         dtype, shape = layout[name]
-        if wt != 2 or name in seen or e - j != np.dtype(dtype).itemsize * int(np.prod(shape)):
+        if wt != 2 or name in seen or e - j != _nbytes(dtype, shape):
             return None
         seen.add(name)
         names.append(name)
         formats.append((dtype, shape))
         offsets.append(j - head)
     for name, (dtype, shape) in layout.items():
-        if name not in seen and int(np.prod(shape)) != 0:
+        if name not in seen and _nbytes(dtype, shape) != 0:
             return None  # a missing array that is not empty
     mat = np.empty((len(raw), tail), np.uint8)
     for r, b in enumerate(raw):
@@ -356,7 +360,7 @@ def _steps_decoded(p: Path, raw: list[bytes], decode: Any,
                    layout: dict[str, tuple[str, tuple[int, ...]]]) -> dict[str, np.ndarray]:
     """The same arrays through the protobuf decoder, checking every array's size."""
     parts: dict[str, list[bytes]] = {name: [] for name in layout}
-    sizes = {name: np.dtype(t).itemsize * int(np.prod(s)) for name, (t, s) in layout.items()}
+    sizes = {name: _nbytes(t, s) for name, (t, s) in layout.items()}
     for b in raw:
         m = _guard(p, lambda: decode(b))
         for name in layout:
@@ -435,10 +439,7 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         raw.clear()
         mask = steps["transition"].astype(bool)
         ids = steps["episode_ids"]
-        cat = {"obs": steps["observations"], "act": steps["actions"], "rew": steps["rewards"],
-               "terms": steps["reward_terms"], "term": steps["terminated"],
-               "trunc": steps["truncated"], "fault": steps["physics_fault"],
-               "infos": steps["infos"]}
+        per_row = [(c, v) for c, v in steps.items() if c not in ("transition", "episode_ids")]
         for i in range(n):
             rows = np.flatnonzero(mask[:, i])
             if rows.size == 0:
@@ -454,13 +455,13 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
                 if s1 - s0 != r1 - r0:
                     raise CorruptRecordingError(
                         f"{p}: episode {int(eids[r0])} has gaps in its steps", path=str(p))
-                part.rows.append({c: v[s0:s1, i] for c, v in cat.items()})
+                part.rows.append({c: v[s0:s1, i] for c, v in per_row})
 
     for end in ends:
         part = partial.pop(end.episode_id, None)
         if part is None:
             continue
-        t = sum(int(r["rew"].shape[0]) for r in part.rows)
+        t = sum(int(r["rewards"].shape[0]) for r in part.rows)
         if t != end.length:
             raise CorruptRecordingError(
                 f"{p}: episode {end.episode_id} has {t} transitions, its end record says {end.length}",
@@ -478,15 +479,15 @@ def _read_file(p: Path, reader: Any, info: dict[str, Any],
         term_rows = np.zeros((k, t + 1), np.float32)
         at = 0
         for r in part.rows:
-            m = int(r["rew"].shape[0])
-            obs[1 + at:1 + at + m] = r["obs"]
-            act[at:at + m] = r["act"]
-            rew[at:at + m] = r["rew"]
-            flags[0, at:at + m] = r["term"]
-            flags[1, at:at + m] = r["trunc"]
-            flags[2, at:at + m] = r["fault"]
+            m = int(r["rewards"].shape[0])
+            obs[1 + at:1 + at + m] = r["observations"]
+            act[at:at + m] = r["actions"]
+            rew[at:at + m] = r["rewards"]
+            flags[0, at:at + m] = r["terminated"]
+            flags[1, at:at + m] = r["truncated"]
+            flags[2, at:at + m] = r["physics_fault"]
             diag[:, 1 + at:1 + at + m] = r["infos"].T
-            term_rows[:, 1 + at:1 + at + m] = r["terms"].T
+            term_rows[:, 1 + at:1 + at + m] = r["reward_terms"].T
             at += m
         infos: dict[str, NDArray[Any]] = {name: diag[j] for j, name in enumerate(fields)}
         for j, name in enumerate(terms):
