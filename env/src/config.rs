@@ -51,6 +51,16 @@ pub struct SimConfig {
     /// Solver iterations (rapier substeps) per physics step; rapier only, the reduced
     /// backend solves its contacts exactly (default: 6).
     pub solver_iterations: usize,
+    /// Projected Gauss-Seidel sweeps per rapier substep (rapier's
+    /// `num_internal_pgs_iterations`); rapier only (default: 1). The standing robot is a
+    /// closed loop (three legs through the ground) on which one sweep per substep leaves
+    /// the joint impulses unconverged: measured frictionless on the nominal pose, legs B and
+    /// C's hip-pitch motors hold 2.3% more than statics at 120 substeps x 1 sweep, within
+    /// 0.2% at 60 x 8. Raise it where static torques matter more than speed.
+    pub solver_pgs_iterations: usize,
+    /// Position-stabilisation sweeps per rapier substep (rapier's
+    /// `num_internal_stabilization_iterations`); rapier only (default: 1).
+    pub solver_stabilization_iterations: usize,
     /// Smallest principal moment of inertia any link is simulated with, kg m^2 (default:
     /// 5e-4). The prototype's hip link (0.1 kg, 4 x 2 x 2 cm) has 1.7e-5 kg m^2 about its
     /// long axes; coupled by impulse joints to a 3 kg platform and driven by N m torques, it
@@ -70,6 +80,8 @@ impl Default for SimConfig {
             physics_dt_secs: 0.002,
             control_decimation: 10,
             solver_iterations: 6,
+            solver_pgs_iterations: 1,
+            solver_stabilization_iterations: 1,
             min_link_inertia_kg_m2: 5e-4,
             gravity_m_per_s2: 9.81,
         }
@@ -86,6 +98,18 @@ impl SimConfig {
         validate::in_range(prefix, "physics_dt_secs", self.physics_dt_secs, 1e-5, 0.02)?;
         validate::at_least_usize(prefix, "control_decimation", self.control_decimation, 1)?;
         validate::at_least_usize(prefix, "solver_iterations", self.solver_iterations, 1)?;
+        validate::at_least_usize(
+            prefix,
+            "solver_pgs_iterations",
+            self.solver_pgs_iterations,
+            1,
+        )?;
+        validate::at_least_usize(
+            prefix,
+            "solver_stabilization_iterations",
+            self.solver_stabilization_iterations,
+            1,
+        )?;
         validate::non_negative(prefix, "gravity_m_per_s2", self.gravity_m_per_s2)?;
         validate::in_range(
             prefix,

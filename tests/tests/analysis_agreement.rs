@@ -9,9 +9,10 @@ use tripod_env::Backend;
 use tripod_env::{EnvConfig, MassPreset, RobotConfig, TripodEnv, NUM_JOINTS};
 use tripod_tests::{validation_config, validation_config_on, BACKENDS};
 
-/// rapier's solver iterations for the static comparisons: its Gauss-Seidel joint solver
-/// converges slowly on the closed stance loop (see below).
-const RAPIER_ITERATIONS: usize = 120;
+/// rapier's solver settings for the static comparisons (substeps, PGS sweeps per substep,
+/// stabilisation sweeps): its Gauss-Seidel joint solver converges slowly on the closed
+/// stance loop (see below).
+const RAPIER_SOLVER: (usize, usize, usize) = (60, 8, 2);
 
 /// Runs `env` with constant `action` for `settle` control steps, then averages the state over
 /// `average` more: (world_from_base, joint angles, foot normal forces, motor torques).
@@ -68,13 +69,13 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
     // the robot stands without friction; the analytic side uses the settled (slightly
     // sagged) joint angles and platform pose the simulation reached.
     //
-    // Solver iterations: 120, not the default 6. The stance is a closed loop (three legs
-    // through the ground) and rapier's Gauss-Seidel joint solver leaves it unconverged at
-    // few iterations: measured on the nominal pose, frictionless, the pitch motors of legs B
-    // and C hold 4.5 N m at 6 iterations, 2.9 at 30, 2.6 at 60, 2.45 at 120, against 2.41
-    // from statics (leg A, solved first, is close throughout). Normal forces are right at any
-    // count. So this test checks the physics at convergence; the default trades static
-    // torque accuracy for speed (see the closing note of the analysis issue).
+    // rapier's solver: 60 substeps x 8 PGS sweeps, not the default 6 x 1. The stance is a
+    // closed loop (three legs through the ground) and rapier's Gauss-Seidel joint solver
+    // leaves it unconverged with few sweeps: measured on the nominal pose, frictionless,
+    // the pitch motors of legs B and C (solved after leg A) hold 4.5 N m at 6 x 1, 2.9 at
+    // 30 x 1, 2.45 at 120 x 1 (2.3% high), and 2.39 at 60 x 8, against 2.39 from statics.
+    // Normal forces are right at any setting. So this test checks the physics at
+    // convergence; the default trades static torque accuracy for speed.
     let poses: [(&str, [f32; NUM_JOINTS]); 3] = [
         ("nominal", [0.0; NUM_JOINTS]),
         (
@@ -95,7 +96,11 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
             cfg.robot = RobotConfig::with_mass_preset(preset);
             cfg.contact.friction_coefficient = 0.0;
             // rapier only (the reduced backend solves its contacts exactly).
-            cfg.sim.solver_iterations = RAPIER_ITERATIONS;
+            (
+                cfg.sim.solver_iterations,
+                cfg.sim.solver_pgs_iterations,
+                cfg.sim.solver_stabilization_iterations,
+            ) = RAPIER_SOLVER;
             let mut env = TripodEnv::new(cfg.clone()).unwrap();
             let (pose, q, sim_forces, sim_torques) = settled_stance(&mut env, action, 75, 25);
             settled.push((backend, preset, *name, sim_forces, sim_torques));
@@ -128,9 +133,9 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
                 ana.joint_torque_nm
             );
             for j in 0..NUM_JOINTS {
-                // 5% of the torque (acceptance bound), or of half the largest torque of that
+                // 2% of the torque (acceptance bound), or of half the largest torque of that
                 // leg where a joint holds almost nothing (hip yaw by symmetry, a knee whose
-                // shank is near vertical): there 5% of a near-zero value is below the
+                // shank is near vertical): there 2% of a near-zero value is below the
                 // solver's residual and says nothing about the model.
                 let leg = j / 3;
                 let largest = ana.joint_torque_nm[3 * leg..3 * leg + 3]
@@ -139,7 +144,7 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
                 let err = (sim_torques[j] - ana.joint_torque_nm[j]).abs();
                 let scale = ana.joint_torque_nm[j].abs().max(0.5 * largest);
                 assert!(
-                    err < 0.05 * scale,
+                    err < 0.02 * scale,
                     "{backend:?} {preset:?} {name} joint {j}: sim {} vs {}",
                     sim_torques[j],
                     ana.joint_torque_nm[j]
@@ -148,11 +153,9 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
         }
     }
     // Sim-to-sim: the reduced backend against rapier, forces within 2% of the mean foot
-    // load (acceptance bound) and holding torques within 5% (of the torque, or of half its
-    // leg's largest where a joint holds almost nothing). The issue asks 2% for torques; that
-    // is not met, and the reason is rapier's: at 120 iterations its torques are up to 2.4%
-    // off statics (above), at 300 the semi-simple preset's light links drift and a knee is
-    // 75% off, while the reduced backend matches statics to 0.1%.
+    // load and holding torques within 2% (of the torque, or of half its leg's largest where
+    // a joint holds almost nothing): the acceptance bounds. Measured: torques within 0.9%,
+    // the worst a near-unloaded knee of the semi-simple preset's light leg.
     let reduced: Vec<_> = settled.iter().filter(|s| s.0 == Backend::Reduced).collect();
     let rapier: Vec<_> = settled.iter().filter(|s| s.0 == Backend::Rapier).collect();
     for (a, b) in reduced.iter().zip(&rapier) {
@@ -177,7 +180,7 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
             let rel = (a.4[j] - b.4[j]).abs() / scale;
             worst = worst.max(rel);
             assert!(
-                rel < 0.05,
+                rel < 0.02,
                 "{:?} {} joint {j}: reduced {} vs rapier {}",
                 a.1,
                 a.2,

@@ -111,6 +111,8 @@ impl RapierBackend {
         let ip = &mut world.integration_parameters;
         ip.dt = params.sim.physics_dt_secs as f32;
         ip.num_solver_iterations = params.sim.solver_iterations;
+        ip.num_internal_pgs_iterations = params.sim.solver_pgs_iterations;
+        ip.num_internal_stabilization_iterations = params.sim.solver_stabilization_iterations;
         ip.warmstart_joints = true;
         // Feet move a few mm per step; recycling stale contact points (up to 5 cm by default)
         // would blur touchdown and lift-off, which is what gaits are made of.
