@@ -1,7 +1,10 @@
-//! The main job until the Python trainer lands: 64 tripods in the vectorised env, standing
-//! under the default servos, then a random policy, with returns, falls and speed printed.
+//! A Rust-only tour of the vectorised env (no Python needed): 64 tripods standing under the
+//! default servos, then a random policy, with returns, falls and speed printed.
 //!
 //! `cargo run --release -p tripod-env --example demo [-- path/to/config.toml]`
+
+// Legs, joints and envs index several parallel arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
 
 use std::time::Instant;
 

@@ -157,10 +157,13 @@ def test_config_file_is_partial_keywords_and_task_apply_over_it(tmp_path) -> Non
 
 def test_invalid_seeds_and_counts_raise_value_errors() -> None:
     env = tripod_gym.StandEnv()
-    for bad in (-1, 2**64, 1.5):
+    for bad in (-1, 2**64, 1.5, True):
         with pytest.raises(tripod_gym.SeedError):
             env.reset(seed=bad)
     vec = tripod_gym.TripodVectorEnv(2, task="stand")
+    for bad in (True, 1.5, "3"):
+        with pytest.raises(tripod_gym.SeedError):
+            vec.reset(seed=bad)
     with pytest.raises(tripod_gym.SeedError):
         vec.reset(seed=[-1, 2])
     with pytest.raises(tripod_gym.SeedError):

@@ -1,6 +1,9 @@
 //! The simulation against the analytic oracles of `tripod_env::analysis` (issue: the thesis's
 //! models as executable oracles). Tolerances are stated and explained at each assertion.
 
+// Legs, joints and envs index several parallel arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Isometry3, Point3, Vector3};
 use tripod_env::analysis::kinematics::{KneeBranch, LegGeometry};
 use tripod_env::analysis::statics::three_leg_stance;

@@ -66,8 +66,10 @@ fn bad_actions_are_typed_errors_and_change_nothing() {
     );
     assert_eq!(env.elapsed_steps(), 0);
     // Clip mode accepts the out-of-range action.
-    let mut cfg = EnvConfig::default();
-    cfg.action_bounds = tripod_env::ActionBounds::Clip;
+    let cfg = EnvConfig {
+        action_bounds: tripod_env::ActionBounds::Clip,
+        ..EnvConfig::default()
+    };
     let (mut env, mut obs, mut terms) = env_with(cfg);
     env.reset(Some(5), &mut obs).unwrap();
     env.step(&[1.5; 9], &mut obs, &mut terms).unwrap();

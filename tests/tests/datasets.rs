@@ -3,6 +3,9 @@
 //! continued resets, both backends), shards split episodes without losing any, bad files give
 //! errors naming the file, and a killed writer's file is recoverable.
 
+// Legs, joints and envs index several parallel arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
+
 use std::path::Path;
 
 use rand::{Rng, SeedableRng};

@@ -129,7 +129,7 @@ fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) 
     let cfg = env.config();
     let params = PhysicsParams::from_config(cfg);
     let model = &params.model;
-    let q = nominal_joint_angles(&cfg);
+    let q = nominal_joint_angles(cfg);
     // rapier carries the rotor inertia on the links; the reduced backend has it as joint
     // armature, which a rigid (locked) robot does not feel. Both apply the floor.
     let extra: [[f64; 3]; NUM_LINKS] = std::array::from_fn(|l| {

@@ -1,6 +1,9 @@
 //! The reduced-coordinate backend: energy, the impact map's laws, Coulomb friction, and
 //! agreement with the rapier backend (issue: a reduced-coordinate physics backend).
 
+// Legs, joints and envs index several parallel arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use tripod_env::physics::reduced::dynamics::VecV;

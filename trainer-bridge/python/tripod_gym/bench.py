@@ -16,7 +16,7 @@ from . import _native
 from .config import build_config
 
 
-def _rate(step: Callable[[], None], steps: int, num_envs: int) -> float:
+def _rate(step: Callable[[], object], steps: int, num_envs: int) -> float:
     t = time.perf_counter()
     for _ in range(steps):
         step()
@@ -46,7 +46,7 @@ def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
         # Size each timing to about `seconds` from a quick probe of the Rust batch.
         probe = _native.bench_batch(cfg, actions, 3, threads)
         steps = max(3, int(seconds * probe / n))
-        apis: dict[str, Callable[[], None]] = {}
+        apis: dict[str, Callable[[], object]] = {}
         vec = TripodVectorEnv(n, task=task, num_threads=threads)
         vec.reset(seed=0)
         apis["gymnasium_vector_env"] = lambda: vec.step(actions)  # noqa: B023

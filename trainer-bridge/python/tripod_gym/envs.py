@@ -39,10 +39,14 @@ def info_keys(reward_terms: list[str]) -> list[str]:
     return [f"reward_{t}" for t in reward_terms] + [n for n, _ in INFO_FIELDS] + ["physics_fault"]
 
 
-def single_spaces(observation_dim: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+def single_spaces(
+    observation_dim: int,
+) -> tuple[gym.spaces.Box[np.float32], gym.spaces.Box[np.float32]]:
     """One env's observation and action spaces (float32; see TripodEnv's docs)."""
-    return (gym.spaces.Box(-np.inf, np.inf, (observation_dim,), np.float32),
-            gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32))
+    observation: gym.spaces.Box[np.float32] = gym.spaces.Box(
+        -np.inf, np.inf, (observation_dim,), np.float32)
+    action: gym.spaces.Box[np.float32] = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
+    return observation, action
 
 
 def control_fps(config: dict[str, Any]) -> int:
@@ -152,7 +156,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       became the reduced-coordinate backend; ``sim_backend="rapier"`` gives the first one.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 50}
     #: Task of this class (``None``: taken from the ``task`` argument or the config).
     task_kind: ClassVar[str | None] = None
 

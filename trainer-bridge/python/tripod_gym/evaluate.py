@@ -20,12 +20,14 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
     open it in Foxglove, replay it with ``python -m tripod_gym replay``)."""
     import yaml
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .sb3 import TripodVecEnv
 
     hp = yaml.safe_load((run / "hyperparams.yml").read_text())
-    cls = {"ppo": PPO, "sac": SAC}[hp["algo"]]
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    cls = algos[hp["algo"]]
     model = cls.load(run / "model.zip", device="cpu")
     config_toml = (run / "config.toml").read_text()
     n_envs = max(1, min(n_envs, episodes))

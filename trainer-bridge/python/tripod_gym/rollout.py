@@ -70,7 +70,7 @@ def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, 
         kwargs["task_max_episode_steps"] = max_episode_steps
     venv = TripodVectorEnv(envs, task=task, config=config, num_threads=threads, **kwargs)
     act, gaits = make_policy(policy, venv, seed)
-    stop = {"signal": None}
+    stop: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, frame: Any) -> None:
         stop["signal"] = signum
@@ -110,8 +110,8 @@ def rollout(task: str | None, policy: str, envs: int, episodes: int, out: Path, 
         summary = venv.stop_recording()
         if bar is not None:
             bar.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        for signum, handler in old.items():
+            signal.signal(signum, handler)
     secs = time.perf_counter() - t0
     result = {
         "episodes": done_eps, "env_steps": steps * envs, "wall_secs": round(secs, 2),

@@ -107,7 +107,7 @@ class TripodVecEnv(Recordable, VecEnv):
         self.full_info = full_info
         self._keys = info_keys(self.reward_terms)
         obs_space, act_space = single_spaces(self._native.observation_dim)
-        metadata = {"render_modes": [], "render_fps": control_fps(self.config)}
+        metadata: dict[str, Any] = {"render_modes": [], "render_fps": control_fps(self.config)}
         # The base class reads `render_mode` through get_attr, so the views come first.
         self.observation_space, self.action_space, self.metadata = obs_space, act_space, metadata
         self._views = [_SubEnvView(self, i) for i in range(num_envs)]

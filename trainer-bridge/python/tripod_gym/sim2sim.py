@@ -27,6 +27,11 @@ from .gaits import GAITS, make_gait
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
+def _uniform_policy(rng: np.random.Generator) -> Policy:
+    """Uniform random actions in [-1, 1] from `rng`."""
+    return lambda obs: rng.uniform(-1, 1, 9).astype(np.float32)
+
+
 def npz_policy(path: Path) -> Policy:
     """The deterministic actor of a ``policy.npz`` (see :func:`tripod_gym.train.export_policy_npz`),
     for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``."""
@@ -72,8 +77,7 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
         elif policy == "zero":
             acts = {b: (lambda o: np.zeros(9, np.float32)) for b in envs}
         elif policy == "random":
-            rngs = {b: np.random.default_rng(ep_seed) for b in envs}
-            acts = {b: (lambda o, r=rngs[b]: r.uniform(-1, 1, 9).astype(np.float32)) for b in envs}
+            acts = {b: _uniform_policy(np.random.default_rng(ep_seed)) for b in envs}
         else:
             raise ValueError(f"policy {policy!r}: a run folder, 'zero', 'random' or a scripted gait")
         traj: dict[str, list[np.ndarray]] = {b: [] for b in envs}

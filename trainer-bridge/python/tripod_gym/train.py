@@ -21,7 +21,7 @@ import os
 import time
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -95,7 +95,7 @@ def export_policy_npz(model: Any, vecnorm: Any, path: Path) -> None:
         arrays["obs_epsilon"] = np.array(vecnorm.epsilon, dtype=np.float32)
     arrays["action_low"] = np.full(9, -1.0, np.float32)
     arrays["action_high"] = np.full(9, 1.0, np.float32)
-    np.savez(path, **arrays)
+    np.savez(path, **cast(dict[str, Any], arrays))
 
 
 def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +146,7 @@ def train(args: argparse.Namespace) -> Path:
     import yaml
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
     from .sb3 import TripodVecEnv
 
@@ -175,11 +175,11 @@ def train(args: argparse.Namespace) -> Path:
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 
     torch.set_num_threads(max(1, args.torch_threads))
-    train_env = VecMonitor(
+    train_env: VecEnv = VecMonitor(
         TripodVecEnv(n_envs, config=config_toml, num_threads=args.threads),
         filename=str(run / "monitor.csv"),
     )
-    eval_env = VecMonitor(TripodVecEnv(max(1, min(n_envs, args.eval_episodes)), config=config_toml,
+    eval_env: VecEnv = VecMonitor(TripodVecEnv(max(1, min(n_envs, args.eval_episodes)), config=config_toml,
                                        num_threads=args.threads))
     if norm_kwargs is not None:
         train_env = VecNormalize(train_env, gamma=hp.get("gamma", 0.99), **norm_kwargs)

@@ -15,7 +15,7 @@ from . import _native
 from .datasets import Recordable
 from .config import build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
-from .errors import ConfigError, ShapeError, TripodError
+from .errors import ConfigError, SeedError, ShapeError, TripodError
 
 __all__ = ["TripodVectorEnv"]
 
@@ -26,7 +26,7 @@ _MODES = {
 }
 
 
-class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
     """`num_envs` tripods stepped in parallel by the Rust core (rayon), with the GIL released.
 
     Equivalent, step for step, to ``gymnasium.vector.SyncVectorEnv`` over
@@ -148,15 +148,19 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         # been seeded, and draws fresh entropy before that (as TripodEnv.reset does).
         if seed is None:
             per_env: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            first = check_seed(seed)
+        elif isinstance(seed, (bool, int, np.integer)):
+            first = check_seed(seed)  # a bool is refused here, as SeedError
             per_env = [check_seed(first + i, f"seed + {i}") for i in range(n)]
-        else:
+        elif isinstance(seed, (list, tuple, np.ndarray)):
             per_env = list(seed)
             if len(per_env) != n:
                 raise ShapeError(f"got {len(per_env)} seeds for {n} envs")
             per_env = [None if s is None else check_seed(s, f"seed[{i}]")
                        for i, s in enumerate(per_env)]
+        else:
+            raise SeedError(
+                f"seed must be an integer, a list of one per env, or None; got {type(seed).__name__}"
+            )
         fresh = np.random.default_rng()
         for i in range(n):
             if per_env[i] is None and selected[i] and not self._env_seeded[i]:
