@@ -2,7 +2,8 @@
 //!
 //! - `record_64/{plain,recorded}`: a 64-env vector step (2 threads, random actions, walk)
 //!   without and with the RL data of all envs recorded at every step (plus env 0's 3D and
-//!   joint channels), zstd at the default level (-1). The summary prints the slowdown (target: <= 10%).
+//!   joint channels), zstd at the default level (-1). The summary prints the slowdown
+//!   (target: <= 10%).
 //! - `writer/vec_step`: the writer alone, fed `VecStep` messages of 64 envs from a real
 //!   rollout, in MB/s of messages (target: >= 100 MB/s).
 //!

@@ -164,6 +164,18 @@ impl RecordSource for Single<'_> {
     }
 }
 
+/// `Ok` when a slice called `name` holds `expected` values.
+fn check_len(name: &'static str, len: usize, expected: usize) -> Result<()> {
+    if len == expected {
+        return Ok(());
+    }
+    Err(Error::Invalid {
+        name,
+        value: len.to_string(),
+        reason: format!("expected {expected} values"),
+    })
+}
+
 /// Records one [`TripodEnv`] stepped by its caller (a gymnasium `Env`: no autoreset, the
 /// caller resets). Call [`EnvRecorder::record_reset`] after every `reset` and
 /// [`EnvRecorder::record_step`] after every `step` with what they returned; the file is that
@@ -213,13 +225,7 @@ impl EnvRecorder {
         terms: &[f32],
     ) -> Result<()> {
         self.fill(env, obs)?;
-        if terms.len() != self.buffers.reward_terms.len() {
-            return Err(Error::Invalid {
-                name: "reward terms",
-                value: terms.len().to_string(),
-                reason: format!("expected {} values", self.buffers.reward_terms.len()),
-            });
-        }
+        check_len("reward terms", terms.len(), self.buffers.reward_terms.len())?;
         let b = &mut self.buffers;
         b.reward_terms.copy_from_slice(terms);
         b.rewards[0] = outcome.reward;
@@ -234,13 +240,7 @@ impl EnvRecorder {
     }
 
     fn fill(&mut self, env: &TripodEnv, obs: &[f32]) -> Result<()> {
-        if obs.len() != self.buffers.observations.len() {
-            return Err(Error::Invalid {
-                name: "observation",
-                value: obs.len().to_string(),
-                reason: format!("expected {} values", self.buffers.observations.len()),
-            });
-        }
+        check_len("observation", obs.len(), self.buffers.observations.len())?;
         self.buffers.observations.copy_from_slice(obs);
         self.buffers.info.copy_from_slice(env.info());
         Ok(())
@@ -468,13 +468,7 @@ impl Recorder {
     pub fn record_step(&mut self, vec: &impl RecordSource, actions: &[f32]) -> Result<()> {
         self.check_envs(vec)?;
         let (n, d, k) = (self.num_envs, self.obs_dim, self.num_terms);
-        if actions.len() != n * NUM_JOINTS {
-            return Err(Error::Invalid {
-                name: "actions",
-                value: actions.len().to_string(),
-                reason: format!("expected {} values", n * NUM_JOINTS),
-            });
-        }
+        check_len("actions", actions.len(), n * NUM_JOINTS)?;
         self.step += 1;
         let t = self.log_time();
         let b = vec.buffers();

@@ -456,13 +456,7 @@ impl TripodEnv {
                 .commands
                 .pop_front()
                 .expect("queue holds latency + 1 commands");
-            // The last two physics steps update the full state: the observation reads the
-            // last, and the leg loads difference the two.
-            physics.set_state_detail(if k + 2 >= decimation {
-                StateDetail::Full
-            } else {
-                StateDetail::MotorLoop
-            });
+            physics.set_state_detail(StateDetail::within_control_step(k, decimation));
             let result = catch_unwind(AssertUnwindSafe(|| {
                 let (drive, power) = self.drive(&applied, physics.state());
                 physics.step(&drive, if k == 0 { push } else { None });

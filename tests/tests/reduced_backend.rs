@@ -101,11 +101,7 @@ fn motor_loop_detail_changes_no_state_the_env_reads() {
                 torque_nm: std::array::from_fn(|j| 1.5 * (7.0 * t + j as f64).sin()),
                 damping_nm_s_per_rad: [0.05; NUM_JOINTS],
             };
-            lean.set_state_detail(if k + 2 >= decimation {
-                StateDetail::Full
-            } else {
-                StateDetail::MotorLoop
-            });
+            lean.set_state_detail(StateDetail::within_control_step(k, decimation));
             full.step(&drive, None);
             lean.step(&drive, None);
             let (a, b) = (full.state(), lean.state());

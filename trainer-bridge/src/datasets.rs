@@ -1,5 +1,6 @@
-//! `tripod-datasets` for Python: replay, recovery and the Rust reader (recording itself is
-//! `NativeVecEnv.start_recording`, so it runs inside the same GIL-free call as the step).
+//! `tripod-datasets` for Python: replay, recovery, the Rust reader, and what
+//! `NativeEnv.start_recording` and `NativeVecEnv.start_recording` share (recording itself
+//! runs inside the same GIL-free call as the step).
 //! Errors map to `tripod_gym.errors`: `RecordingError` and its subclasses.
 
 use numpy::ndarray::Array2;

@@ -180,6 +180,19 @@ pub enum StateDetail {
     MotorLoop,
 }
 
+impl StateDetail {
+    /// The detail physics step `k` (from 0) of a control step of `decimation` physics steps
+    /// needs: [`StateDetail::Full`] for the last two (the observation reads the last, the
+    /// leg loads difference the two), [`StateDetail::MotorLoop`] before them.
+    pub fn within_control_step(k: usize, decimation: usize) -> Self {
+        if k + 2 >= decimation {
+            Self::Full
+        } else {
+            Self::MotorLoop
+        }
+    }
+}
+
 /// A physics engine stepping one tripod.
 pub trait PhysicsBackend: Send {
     /// Advances one physics step with these joint drives and an optional impulse on the

@@ -96,9 +96,9 @@ class Recordable:
         it on ``env.unwrapped`` (gymnasium's wrappers do not forward it), and limit episodes
         with ``task_max_episode_steps``: a ``max_episode_steps`` wrapper truncates outside
         the env, so the recording never sees those episodes end (they are left out of the
-        dataset). `compression`: ``zstd`` (level
-        -1, the fastest to read back), ``zstd:LEVEL``, ``lz4`` or ``none``. The file is created now, so a
-        bad path fails before any simulation. Episodes in progress when recording starts
+        dataset). `compression`: ``zstd`` (level -1, the fastest to read back),
+        ``zstd:LEVEL``, ``lz4`` or ``none``. The file is created now, so a bad path fails
+        before any simulation. Episodes in progress when recording starts
         are not recorded; the first reset after it starts them."""
         self._native.start_recording(
             str(path), heavy_envs=[int(i) for i in heavy_envs], policy=policy,

@@ -148,8 +148,8 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         # been seeded, and draws fresh entropy before that (as TripodEnv.reset does).
         if seed is None:
             per_env: list[int | None] = [None] * n
-        elif isinstance(seed, (bool, int, np.integer)):
-            first = check_seed(seed)  # a bool is refused here, as SeedError
+        elif isinstance(seed, (int, np.integer)):
+            first = check_seed(seed)  # refuses a bool (an int to isinstance) as SeedError
             per_env = [check_seed(first + i, f"seed + {i}") for i in range(n)]
         elif isinstance(seed, (list, tuple, np.ndarray)):
             per_env = list(seed)
