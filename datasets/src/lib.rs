@@ -9,7 +9,8 @@
 //! - [`recorder`]: [`Recorder`], a `VecEnv`'s resets and steps as messages;
 //! - [`reader`]: episodes back as arrays, over one file or many shards;
 //! - [`replay`]: re-simulation of a recorded episode, compared bit for bit;
-//! - [`recover`](mod@recover): what a killed writer left, rebuilt into a complete file.
+//! - [`recover`](mod@recover): what a killed writer left, rebuilt into a complete file;
+//! - [`cli`]: the `tripod` command line (also run by `python -m tripod_gym rollout`).
 //!
 //! ## Channels (format version 1)
 //!
@@ -34,6 +35,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+pub mod cli;
 pub mod error;
 pub mod reader;
 pub mod recorder;

@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::action::ActionMap;
 use crate::config::{ActionBounds, EnvConfig};
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, Motor, MotorCommand};
@@ -419,22 +420,7 @@ impl TripodEnv {
             return Err(Error::NeedsReset { env_index: 0 });
         }
         let cfg = &self.episode.config;
-        let mc = &cfg.motor;
-        let nominal = cfg.robot.nominal_pose_rad;
-        let limits = &cfg.robot.joint_limits;
-        let command: [MotorCommand; NUM_JOINTS] = std::array::from_fn(|j| {
-            let a = action[j] as f64;
-            match mc.mode {
-                ControlMode::Position => {
-                    let [lo, hi] = limits.of_joint(j % 3);
-                    MotorCommand::Position(
-                        (nominal[j % 3] + a * mc.position_action_scale_rad).clamp(lo, hi),
-                    )
-                }
-                ControlMode::Voltage => MotorCommand::Voltage(a * mc.supply_voltage_v),
-                ControlMode::Torque => MotorCommand::Torque(a * mc.torque_limit_nm),
-            }
-        });
+        let command = ActionMap::of(cfg).commands(action);
         let dt = cfg.sim.physics_dt_secs;
         let decimation = cfg.sim.control_decimation;
         let mut push = None;

@@ -15,8 +15,10 @@
 //! - [`task`]: stand, walk and lift-leg tasks, reward terms, episode ends;
 //! - [`randomization`]: domain randomisation;
 //! - [`env`], [`vec_env`]: one env, and N envs stepped with rayon into contiguous buffers;
-//! - [`analysis`]: analytic models used as oracles;
-//! - [`gait`]: scripted gaits (the thesis's motions) that stand in for a policy.
+//! - [`action`]: the one map from actions to motor commands (env, gaits and robot use it);
+//! - [`analysis`]: analytic models used as oracles (and the scripted gaits' inverse
+//!   kinematics and kick planning, in `tripod-policies`);
+//! - [`validate`]: config-validation helpers that name the field.
 //!
 //! ```
 //! use tripod_env::{EnvConfig, TripodEnv};
@@ -28,11 +30,11 @@
 //! assert_eq!(out.reward, terms.iter().sum::<f32>());
 //! ```
 
+pub mod action;
 pub mod analysis;
 pub mod config;
 pub mod env;
 pub mod error;
-pub mod gait;
 pub mod motor;
 pub mod observation;
 pub mod physics;
@@ -40,9 +42,10 @@ pub mod randomization;
 pub mod robot;
 pub mod sensors;
 pub mod task;
-mod validate;
+pub mod validate;
 pub mod vec_env;
 
+pub use action::ActionMap;
 pub use config::{ActionBounds, Backend, ContactConfig, EnvConfig, SimConfig};
 pub use env::{RngState, StepOutcome, TripodEnv, INFO_FIELDS};
 pub use error::{Error, Result};

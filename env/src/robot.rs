@@ -146,7 +146,7 @@ impl LinkInertial {
 ///   prototype's knee bracket allows.
 ///
 /// A limit with `low == high` locks the joint (used by the rigid-body validation tests).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct JointLimits {
     /// Hip yaw (theta1) range, rad (default: [-pi/4, pi/4]).

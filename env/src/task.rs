@@ -43,6 +43,24 @@ pub enum TaskKind {
 }
 
 impl TaskKind {
+    /// Every task: the one list the command lines, the bindings and the registry derive
+    /// theirs from.
+    pub const ALL: [TaskKind; 3] = [TaskKind::Stand, TaskKind::Walk, TaskKind::LiftLeg];
+
+    /// The task's name in configs and on command lines (`stand`, `walk`, `lift-leg`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskKind::Stand => "stand",
+            TaskKind::Walk => "walk",
+            TaskKind::LiftLeg => "lift-leg",
+        }
+    }
+
+    /// The task called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// Names of the reward terms, in summation order.
     pub fn reward_terms(self) -> &'static [&'static str] {
         match self {

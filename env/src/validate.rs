@@ -3,7 +3,7 @@
 use crate::error::{Error, Result};
 
 /// Joins a section prefix and a field name into the dotted path users see in errors.
-pub(crate) fn path(prefix: &str, field: &str) -> String {
+pub fn path(prefix: &str, field: &str) -> String {
     if prefix.is_empty() {
         field.to_owned()
     } else {
@@ -11,7 +11,8 @@ pub(crate) fn path(prefix: &str, field: &str) -> String {
     }
 }
 
-pub(crate) fn finite(prefix: &str, field: &str, v: f64) -> Result<()> {
+/// `v` is a finite number.
+pub fn finite(prefix: &str, field: &str, v: f64) -> Result<()> {
     if v.is_finite() {
         Ok(())
     } else {
@@ -23,7 +24,8 @@ pub(crate) fn finite(prefix: &str, field: &str, v: f64) -> Result<()> {
     }
 }
 
-pub(crate) fn positive(prefix: &str, field: &str, v: f64) -> Result<()> {
+/// `v` is finite and > 0.
+pub fn positive(prefix: &str, field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -35,7 +37,8 @@ pub(crate) fn positive(prefix: &str, field: &str, v: f64) -> Result<()> {
     }
 }
 
-pub(crate) fn non_negative(prefix: &str, field: &str, v: f64) -> Result<()> {
+/// `v` is finite and >= 0.
+pub fn non_negative(prefix: &str, field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
@@ -47,7 +50,8 @@ pub(crate) fn non_negative(prefix: &str, field: &str, v: f64) -> Result<()> {
     }
 }
 
-pub(crate) fn in_range(prefix: &str, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+/// `v` is finite and in `[lo, hi]`.
+pub fn in_range(prefix: &str, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
@@ -60,7 +64,7 @@ pub(crate) fn in_range(prefix: &str, field: &str, v: f64, lo: f64, hi: f64) -> R
 }
 
 /// An interval `[lo, hi]` with `lo <= hi`, both finite and inside `[min, max]`.
-pub(crate) fn interval(prefix: &str, field: &str, v: [f64; 2], min: f64, max: f64) -> Result<()> {
+pub fn interval(prefix: &str, field: &str, v: [f64; 2], min: f64, max: f64) -> Result<()> {
     let ok = v.iter().all(|x| x.is_finite() && *x >= min && *x <= max) && v[0] <= v[1];
     if ok {
         Ok(())
@@ -73,7 +77,8 @@ pub(crate) fn interval(prefix: &str, field: &str, v: [f64; 2], min: f64, max: f6
     }
 }
 
-pub(crate) fn at_least_usize(prefix: &str, field: &str, v: usize, min: usize) -> Result<()> {
+/// `v` is at least `min`.
+pub fn at_least_usize(prefix: &str, field: &str, v: usize, min: usize) -> Result<()> {
     if v >= min {
         Ok(())
     } else {

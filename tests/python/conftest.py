@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -15,3 +18,13 @@ EARLY_END = dict(task_max_episode_steps=25, task_max_tilt_rad=0.1)
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def tripod_bin() -> Path:
+    """The `tripod` binary (built here if the Rust tests have not built it)."""
+    root = Path(__file__).resolve().parents[2]
+    exe = root / "target" / "release" / "tripod"
+    if not exe.exists():
+        subprocess.run(["cargo", "build", "--release", "-q", "--bin", "tripod"], cwd=root, check=True)
+    return exe

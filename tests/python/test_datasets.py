@@ -29,15 +29,6 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "tests" / "golden" / "rollout-v1.mcap"
 
 
-@pytest.fixture(scope="session")
-def tripod_bin() -> Path:
-    """The `tripod` binary (built here if the Rust tests have not built it)."""
-    exe = ROOT / "target" / "release" / "tripod"
-    if not exe.exists():
-        subprocess.run(["cargo", "build", "--release", "-q", "--bin", "tripod"], cwd=ROOT, check=True)
-    return exe
-
-
 def _record(path: Path, task: str = "walk", n: int = 4, steps: int = 80, mode: str = "next-step",
             **kw: object) -> dict[str, list]:
     """Runs random actions in a recorded vector env; returns what the env returned, per env:

@@ -61,7 +61,7 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
            "--set", "sim_physics_dt_secs=2e-3"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    for name in ("model.zip", "vecnormalize.pkl", "policy.npz", "learning_curve.png",
+    for name in ("model.zip", "vecnormalize.pkl", "policy.onnx", "learning_curve.png",
                  "config.toml", "hyperparams.yml", "summary.json", "monitor.csv"):
         assert (run / name).exists(), name
     assert any((run / "tensorboard").iterdir())
@@ -78,14 +78,14 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     assert stats["episodes"] == 3 and stats["mean_length"] <= 40
     # The recorded evaluation episodes: the exported policy, fed the recorded (raw)
     # observations, gives the recorded actions, and each episode replays bit for bit.
+    from tripod_gym import policies
     from tripod_gym.datasets import load_episodes, read_info, replay
-    from tripod_gym.sim2sim import npz_policy
 
     eps = list(load_episodes(tmp_path / "r.mcap"))
     assert len(eps) >= 3
     assert str(run.resolve()) in read_info(tmp_path / "r.mcap")["policy"]
-    act = npz_policy(run / "policy.npz")
     for ep in eps[:3]:
+        act = policies.load(run, num_envs=len(ep.actions)).act
         np.testing.assert_allclose(act(ep.observations[:-1]), ep.actions, atol=1e-5)
         assert replay(tmp_path / "r.mcap", ep.episode_id)["matches"]
     # The trained run as a batch-rollout policy.
@@ -96,33 +96,6 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     assert len(list(load_episodes(tmp_path / "ro"))) >= 2
 
 
-def test_exported_policy_matches_torch(tmp_path) -> None:
-    """policy.npz, run by plain numpy, reproduces the SB3 policy's deterministic actions."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from tripod_gym.sb3 import TripodVecEnv
-    from tripod_gym.train import export_policy_npz
-
-    env = VecNormalize(TripodVecEnv(2, task="walk"))
-    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=1, device="cpu")
-    model.learn(64)
-    export_policy_npz(model, env, tmp_path / "p.npz")
-    p = np.load(tmp_path / "p.npz")
-    obs = env.get_original_obs()
-    x = np.clip((obs - p["obs_mean"]) / np.sqrt(p["obs_var"] + p["obs_epsilon"]),
-                -p["obs_clip"], p["obs_clip"])
-    n = int(p["num_layers"])
-    for k in range(n):
-        x = x @ p[f"layer{k}_weight"].T + p[f"layer{k}_bias"]
-        if k < n - 1:
-            x = np.tanh(x) if str(p["activation"]) == "Tanh" else np.maximum(x, 0)
-    with torch.no_grad():
-        expected, _ = model.predict(env.normalize_obs(obs), deterministic=True)
-    np.testing.assert_allclose(np.clip(x, -1, 1), expected, atol=1e-5)
-
-
 def test_train_sac_command(tmp_path) -> None:
     run = tmp_path / "sac"
     cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "stand", "--algo", "sac",
@@ -130,8 +103,11 @@ def test_train_sac_command(tmp_path) -> None:
            "--no-progress", "--set", "task_max_episode_steps=50"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    p = np.load(run / "policy.npz")
-    assert bool(p["tanh_squash"]) and p["layer0_weight"].shape[1] == p["obs_mean"].shape[0]
+    from tripod_gym import policies
+
+    p = policies.load(run)
+    assert p.contract["task"] == "stand" and p.metadata is not None
+    assert p.metadata["tripod_gym.algo"] == "sac"
 
 
 def test_bench_command_prints_every_api() -> None:

@@ -1,8 +1,8 @@
 //! The scripted gaits walk on both physics engines, and the two engines agree on how far
 //! they get (issue 5's sim-to-sim check with a scripted gait).
 
-use tripod_env::gait::{GaitConfig, GaitKind, ScriptedGait};
 use tripod_env::{Backend, EnvConfig, TaskKind, TripodEnv};
+use tripod_policies::{GaitConfig, GaitKind, ScriptedGait};
 use tripod_tests::BACKENDS;
 
 const SECS: f64 = 10.0;

@@ -20,10 +20,19 @@ fn task_kind(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
         raise(
             py,
             "ConfigError",
-            format!("invalid config: `task.kind` = {task:?}: must be one of stand, walk, lift-leg"),
+            format!(
+                "invalid config: `task.kind` = {task:?}: must be one of {}",
+                task_names().join(", ")
+            ),
             &[],
         )
     })
+}
+
+/// Every task's name (`tripod_env::TaskKind::ALL`), the list the package derives its own from.
+#[pyfunction]
+fn task_names() -> Vec<&'static str> {
+    TaskKind::ALL.iter().map(|t| t.name()).collect()
 }
 
 /// The default configuration, every field, as TOML.
@@ -90,6 +99,7 @@ fn reward_terms(py: Python<'_>, task: &str) -> PyResult<Vec<&'static str>> {
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(task_names, m)?)?;
     m.add_function(wrap_pyfunction!(normalize_config, m)?)?;
     m.add_function(wrap_pyfunction!(load_config_file, m)?)?;
     m.add_function(wrap_pyfunction!(observation_layout, m)?)?;

@@ -145,3 +145,52 @@ pub fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> 
         }
     }
 }
+
+/// Converts a policy error into the matching Python exception (`PolicySpecError`,
+/// `PolicyFileError`, `PolicyMismatchError`, or the env error's class).
+pub fn policy_to_py(py: Python<'_>, err: tripod_policies::Error) -> PyErr {
+    use tripod_policies::Error as P;
+    let msg = err.to_string();
+    let s = |v: String| -> Py<PyAny> {
+        v.into_pyobject(py)
+            .map(|b| b.into_any().unbind())
+            .unwrap_or_else(|_| py.None())
+    };
+    match err {
+        P::Spec { spec, reason } => raise(
+            py,
+            "PolicySpecError",
+            msg,
+            &[("spec", s(spec)), ("reason", s(reason))],
+        ),
+        P::BadFile { path, reason } => raise(
+            py,
+            "PolicyFileError",
+            msg,
+            &[
+                ("path", s(path.display().to_string())),
+                ("reason", s(reason)),
+            ],
+        ),
+        P::ContractMismatch { field, policy, env } => raise(
+            py,
+            "PolicyMismatchError",
+            msg,
+            &[("field", s(field)), ("policy", s(policy)), ("env", s(env))],
+        ),
+        P::BufferSize {
+            name,
+            expected,
+            actual,
+        } => to_py(
+            py,
+            Error::BufferSize {
+                name,
+                expected,
+                actual,
+            },
+        ),
+        P::Env(e) => to_py(py, e),
+        P::Inference(_) => raise(py, "PolicyError", msg, &[]),
+    }
+}

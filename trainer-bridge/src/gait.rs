@@ -1,8 +1,8 @@
-//! `tripod_env::gait` for Python: the scripted gaits as objects that give the next action.
+//! `tripod_policies::gait` for Python: the scripted gaits as objects that give the next action.
 
 use numpy::{PyArray1, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use tripod_env::gait::{GaitConfig, GaitKind, Repositioning, ScriptedGait};
+use tripod_policies::gait::{GaitConfig, GaitKind, Repositioning, ScriptedGait};
 
 use crate::config::parse;
 use crate::error::{guard, raise, to_py};

@@ -2,7 +2,7 @@
 //!
 //! This crate only converts types (numpy arrays, dicts, exceptions) and releases the GIL
 //! around simulation work; it holds no physics. Its modules mirror `tripod-env`'s one to one:
-//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`gait`], [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
+//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`gait`] and [`policies`] (tripod-policies), [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
 //! point runs under [`error::guard`], which turns a panic into `tripod_gym.InternalError`.
 
 use pyo3::prelude::*;
@@ -14,6 +14,7 @@ pub mod env;
 pub mod error;
 pub mod gait;
 pub mod physics;
+pub mod policies;
 pub mod vec_env;
 
 /// The extension module.
@@ -24,6 +25,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     analysis::register(m)?;
     physics::register(m)?;
     datasets::register(m)?;
+    policies::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
     m.add_class::<gait::NativeGait>()?;

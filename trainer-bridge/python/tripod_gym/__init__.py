@@ -14,21 +14,9 @@ import gymnasium as gym
 from . import _native
 from .config import build_config, default_config, field_names
 from .envs import LiftLegEnv, StandEnv, TripodEnv, WalkEnv
-from .errors import (
-    ActionDtypeError,
-    ActionError,
-    ActionOutOfRangeError,
-    ActionShapeError,
-    ConfigError,
-    InternalError,
-    NonFiniteActionError,
-    ResetNeeded,
-    SeedError,
-    ShapeError,
-    AnalysisError,
-    TripodError,
-    TripodIOError,
-)
+from . import errors as _errors
+from .errors import *  # noqa: F403 (every error class, listed in errors.__all__)
+from . import policies
 from .vector import TripodVectorEnv
 
 __version__: str = _native.__version__
@@ -79,17 +67,6 @@ __all__ = [
     "default_config_toml",
     "field_names",
     "register_envs",
-    "TripodError",
-    "ConfigError",
-    "ActionError",
-    "ActionShapeError",
-    "ActionDtypeError",
-    "NonFiniteActionError",
-    "ActionOutOfRangeError",
-    "ShapeError",
-    "ResetNeeded",
-    "SeedError",
-    "AnalysisError",
-    "TripodIOError",
-    "InternalError",
+    "policies",
+    *_errors.__all__,
 ]

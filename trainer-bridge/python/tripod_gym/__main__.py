@@ -1,44 +1,44 @@
-"""Command line: ``python -m tripod_gym {train,evaluate,bench,figures,sim2sim,rollout,replay} ...``
-(``--help`` on each)."""
+"""Command line: ``python -m tripod_gym VERB ...`` (``--help`` on each). Each verb runs with
+the base package plus the extra named beside it (``pip install 'tripod-gym[train]'``); a
+missing one is a one-line error that names it."""
 
 from __future__ import annotations
 
+import importlib
 import sys
 
+#: verb: (module, extra it needs or None, what it does)
 COMMANDS = {
-    "train": "train a gait (stable-baselines3 PPO or SAC) into a run folder",
-    "evaluate": "mean return, forward speed and falls of a trained run",
-    "bench": "env steps/s of the Rust batch and of each Python API",
-    "figures": "the thesis's figs. 4.1-4.10 and a mass-distribution study from the models",
-    "sim2sim": "a policy on both physics backends from the same seeds: how far they differ",
-    "rollout": "record a policy's episodes in many envs to MCAP shards (a dataset)",
-    "replay": "re-simulate a recorded episode and check it bit for bit",
+    "train": ("train", "train", "train a gait (stable-baselines3 PPO or SAC) into a run folder"),
+    "evaluate": ("evaluate", "train", "mean return, forward speed and falls of a trained run"),
+    "export": ("export", "train", "a trained run as one ONNX policy file (normalisation, actor, contract)"),
+    "bench": ("bench", None, "env steps/s of the Rust batch and of each Python API"),
+    "figures": ("figures", "train", "the thesis's figs. 4.1-4.10 and a mass-distribution study from the models"),
+    "sim2sim": ("sim2sim", None, "a policy on both physics backends from the same seeds: how far they differ"),
+    "rollout": ("rollout", None, "record a policy's episodes in many envs to MCAP shards (a dataset)"),
+    "replay": ("replay", None, "re-simulate a recorded episode and check it bit for bit"),
 }
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: python -m tripod_gym {train,evaluate,bench,figures,sim2sim,rollout,replay} [--help]\n")
-        for name, what in COMMANDS.items():
-            print(f"  {name:<9} {what}")
+        print(f"usage: python -m tripod_gym {{{','.join(COMMANDS)}}} [--help]\n")
+        for name, (_, extra, what) in COMMANDS.items():
+            needs = f" [{extra}]" if extra else ""
+            print(f"  {name:<9} {what}{needs}")
         sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
     cmd, rest = argv[0], argv[1:]
-    if cmd == "train":
-        from .train import main as run
-    elif cmd == "evaluate":
-        from .evaluate import main as run
-    elif cmd == "figures":
-        from .figures import main as run
-    elif cmd == "sim2sim":
-        from .sim2sim import main as run
-    elif cmd == "rollout":
-        from .rollout import main as run
-    elif cmd == "replay":
-        from .replay import main as run
-    else:
-        from .bench import main as run
-    run(rest)
+    module, extra, _ = COMMANDS[cmd]
+    try:
+        importlib.import_module(f"tripod_gym.{module}").main(rest)
+    except ModuleNotFoundError as e:
+        if e.name is None or e.name.split(".")[0] in ("tripod_gym", "_native"):
+            raise
+        hint = f": pip install 'tripod-gym[{extra}]'" if extra else ""
+        print(f"python -m tripod_gym {cmd}: error: it needs the package {e.name!r}{hint}",
+              file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

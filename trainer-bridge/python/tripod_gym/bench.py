@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import _native
-from .config import build_config
+from .config import TASKS, build_config
 
 
 def _rate(step: Callable[[], object], steps: int, num_envs: int) -> float:
@@ -117,7 +117,7 @@ def _format_row(r: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m tripod_gym bench", description=__doc__)
-    p.add_argument("--task", default="walk", choices=["stand", "walk", "lift-leg"])
+    p.add_argument("--task", default="walk", choices=TASKS)
     p.add_argument("--envs", default="1,16,64,256", help="comma-separated env counts")
     p.add_argument("--seconds", type=float, default=1.0, help="target length of one timing")
     p.add_argument("--repeats", type=int, default=5)

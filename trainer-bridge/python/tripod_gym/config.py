@@ -23,6 +23,9 @@ import numpy as np
 from . import _native
 from .errors import ConfigError, TripodIOError
 
+#: Every task's name, from the Rust registry (``tripod_env::TaskKind::ALL``).
+TASKS: list[str] = list(_native.task_names())
+
 __all__ = ["build_config", "default_config", "field_names", "leaf_paths", "SECTIONS"]
 
 #: Top-level sections of the config (each is also a keyword taking a dict).

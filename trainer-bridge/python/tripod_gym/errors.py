@@ -27,6 +27,11 @@ __all__ = [
     "RecordingError",
     "CorruptRecordingError",
     "RecordingVersionError",
+    "PolicyError",
+    "PolicySpecError",
+    "PolicyFileError",
+    "PolicyMismatchError",
+    "ExportError",
 ]
 
 
@@ -109,3 +114,26 @@ class CorruptRecordingError(RecordingError, ValueError):
 
 class RecordingVersionError(RecordingError, ValueError):
     """A recording in a format version this tripod-gym does not read (``found``)."""
+
+
+class PolicyError(TripodError, ValueError):
+    """A policy that cannot be made or run."""
+
+
+class PolicySpecError(PolicyError):
+    """A ``--policy`` / ``load()`` spec that names no policy (``spec``, ``reason``)."""
+
+
+class PolicyFileError(PolicyError):
+    """A policy file that is not a valid tripod-gym ONNX policy: unreadable, corrupt,
+    truncated, or without its contract metadata (``path``, ``reason``)."""
+
+
+class PolicyMismatchError(PolicyError):
+    """A policy whose control contract differs from the env it is asked to drive: ``field``
+    names what differs (``task``, ``control_dt_secs``, ``observation_layout[i]``,
+    ``action_map.position_action_scale_rad``, ...), ``policy`` and ``env`` its two values."""
+
+
+class ExportError(TripodError, ValueError):
+    """A run that cannot be exported (a policy architecture the exporter does not know)."""

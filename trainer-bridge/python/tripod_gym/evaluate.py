@@ -1,12 +1,18 @@
 """``python -m tripod_gym evaluate RUN``: mean return, forward speed and falls per episode of
-a trained policy, on fresh seeds, with the run's config and normalisation."""
+a trained policy, on fresh seeds, with the run's config.
+
+The deterministic policy (the default) runs as every other consumer runs it: the run's
+``policy.onnx`` (exported first if missing), normalisation included, in Rust
+(:mod:`tripod_gym.policies`), so its returns equal ``tripod rollout --policy RUN``'s on the
+same seeds. ``--stochastic`` samples actions from the SB3 model instead (the policy file
+holds only the deterministic actor)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -18,28 +24,38 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
     ``RUN/evaluation.json``). With `record`, every episode is recorded to that MCAP file
     (RL data of all envs, env 0 in 3D; read it with :func:`tripod_gym.datasets.load_episodes`,
     open it in Foxglove, replay it with ``python -m tripod_gym replay``)."""
-    import yaml
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.base_class import BaseAlgorithm
-    from stable_baselines3.common.vec_env import VecNormalize
-
     from .sb3 import TripodVecEnv
 
-    hp = yaml.safe_load((run / "hyperparams.yml").read_text())
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-    cls = algos[hp["algo"]]
-    model = cls.load(run / "model.zip", device="cpu")
     config_toml = (run / "config.toml").read_text()
     n_envs = max(1, min(n_envs, episodes))
     raw = TripodVecEnv(n_envs, config=config_toml, num_threads=threads, full_info=True)
     env: Any = raw
-    if (run / "vecnormalize.pkl").exists():
-        env = VecNormalize.load(str(run / "vecnormalize.pkl"), raw)
-        env.training = False
-        env.norm_reward = False
+    act: Callable[[np.ndarray], np.ndarray]
+    if deterministic:
+        from .export import export
+        from .policies import load
+
+        if not (run / "policy.onnx").exists():
+            export(run)
+        policy = load(run, config=config_toml, num_envs=n_envs)
+        act = policy.act
+    else:
+        import yaml
+        from stable_baselines3 import PPO, SAC
+        from stable_baselines3.common.base_class import BaseAlgorithm
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        hp = yaml.safe_load((run / "hyperparams.yml").read_text())
+        algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+        model = algos[hp["algo"]].load(run / "model.zip", device="cpu")
+        if (run / "vecnormalize.pkl").exists():
+            env = VecNormalize.load(str(run / "vecnormalize.pkl"), raw)
+            env.training = False
+            env.norm_reward = False
+        act = lambda obs: model.predict(obs, deterministic=False)[0]  # noqa: E731
     if record is not None:
         raw.start_recording(record, policy=f"{run.resolve()} ({'deterministic' if deterministic else 'stochastic'})",
-                            metadata={"run": str(run.resolve()), "algo": str(hp["algo"])})
+                            metadata={"run": str(run.resolve())})
     env.seed(seed)
     obs = env.reset()
     returns: list[float] = []
@@ -53,8 +69,7 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
     started = n_envs
     active = np.ones(n_envs, bool)
     while active.any():
-        action, _ = model.predict(obs, deterministic=deterministic)
-        obs, rewards, dones, infos = env.step(action)
+        obs, rewards, dones, infos = env.step(act(obs))
         for i in range(n_envs):
             if not active[i]:
                 continue

@@ -7,9 +7,10 @@ own observations. Reported per episode and as medians: returns and lengths on ea
 the platform's position difference at the end and its RMS over the episode, each engine's
 horizontal displacement, and when the platforms first drift 1 cm apart.
 
-Policies: a run folder (its ``policy.npz``, run in numpy), ``zero`` (hold the nominal pose),
-``random`` (seeded uniform actions, identical on both engines) or a scripted gait
-(``shift-and-lift``, ``kick-and-swing``, :mod:`tripod_gym.gaits`).
+Policies: any spec of :mod:`tripod_gym.policies`, run in Rust: a run folder or policy file
+(learned, with the config it was trained with), ``zero`` (hold the nominal pose),
+``random[:SEED]`` (seeded uniform actions, identical on both engines; without a seed, each
+episode's) or a scripted gait (``shift-and-lift``, ``kick-and-swing``).
 """
 
 from __future__ import annotations
@@ -17,76 +18,37 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .envs import TripodEnv
-from .gaits import GAITS, make_gait
-
-Policy = Callable[[np.ndarray], np.ndarray]
-
-
-def _uniform_policy(rng: np.random.Generator) -> Policy:
-    """Uniform random actions in [-1, 1] from `rng`."""
-    return lambda obs: rng.uniform(-1, 1, 9).astype(np.float32)
+from .config import TASKS
+from .policies import Policy, load
 
 
-def npz_policy(path: Path) -> Policy:
-    """The deterministic actor of a ``policy.npz`` (see :func:`tripod_gym.train.export_policy_npz`),
-    for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``."""
-    p = np.load(path)
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        x = obs.astype(np.float32)
-        if "obs_mean" in p:
-            x = np.clip((x - p["obs_mean"]) / np.sqrt(p["obs_var"] + p["obs_epsilon"]),
-                        -p["obs_clip"], p["obs_clip"])
-        n = int(p["num_layers"])
-        for k in range(n):
-            x = x @ p[f"layer{k}_weight"].T + p[f"layer{k}_bias"]
-            if k < n - 1:
-                x = np.tanh(x) if str(p["activation"]) == "Tanh" else np.maximum(x, 0)
-        if bool(p["tanh_squash"]):
-            x = np.tanh(x)
-        return np.clip(x, p["action_low"], p["action_high"]).astype(np.float32)
-
-    return act
-
-
-def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int = 0,
+def compare(policy: str | Path, task: str | None = None, episodes: int = 4, seed: int = 0,
             max_steps: int | None = None, **config: Any) -> dict[str, Any]:
-    """Runs `episodes` episodes of `policy` on both backends; returns the report."""
-    run = Path(policy)
-    if run.is_dir():
-        config.setdefault("config", (run / "config.toml").read_text())
+    """Runs `episodes` episodes of `policy` on both backends; returns the report. The task
+    defaults to a learned policy's own, else walk."""
+    probe = load(policy)
+    if "config" not in config:
+        config["config"] = probe.config_toml  # a learned policy's own, else the defaults
+    if task is None and probe.metadata is None:
+        task = "walk"
     envs = {b: TripodEnv(task=task, sim_backend=b, **config) for b in ("reduced", "rapier")}
     dt = 1.0 / float(envs["reduced"].metadata["render_fps"])
-    trained = npz_policy(run / "policy.npz") if run.is_dir() else None
     rows = []
     for ep in range(episodes):
         ep_seed = seed + ep
-        acts: dict[str, Policy]
-        if trained is not None:
-            acts = {b: trained for b in envs}
-        elif policy in GAITS:
-            gaits = {b: make_gait(str(policy), envs[b].config_toml) for b in envs}
-            for g in gaits.values():
-                g.reset()
-            acts = {b: gaits[b].act for b in envs}
-        elif policy == "zero":
-            acts = {b: (lambda o: np.zeros(9, np.float32)) for b in envs}
-        elif policy == "random":
-            acts = {b: _uniform_policy(np.random.default_rng(ep_seed)) for b in envs}
-        else:
-            raise ValueError(f"policy {policy!r}: a run folder, 'zero', 'random' or a scripted gait")
+        acts: dict[str, Policy] = {b: load(policy, env=envs[b], seed=ep_seed) for b in envs}
         traj: dict[str, list[np.ndarray]] = {b: [] for b in envs}
         out: dict[str, dict[str, Any]] = {}
         for b, env in envs.items():
             obs, info = env.reset(seed=ep_seed)
             ret, steps, fell = 0.0, 0, False
             while True:
-                obs, reward, terminated, truncated, info = env.step(acts[b](obs))
+                obs, reward, terminated, truncated, info = env.step(acts[b].act(obs))
                 ret += float(reward)
                 steps += 1
                 traj[b].append(np.array([info["base_x"], info["base_y"], info["base_height"]]))
@@ -114,7 +76,7 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
     med = lambda key: float(np.median([r[key] for r in rows]))  # noqa: E731
     return {
         "policy": str(policy),
-        "task": task,
+        "task": envs["reduced"].task,
         "episodes": rows,
         "median_abs_return_difference": float(np.median([abs(r["return_difference"]) for r in rows])),
         "median_final_position_difference_m": med("final_position_difference_m"),
@@ -125,8 +87,8 @@ def compare(policy: str | Path, task: str = "walk", episodes: int = 4, seed: int
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m tripod_gym sim2sim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="zero", help="RUN folder, 'zero', 'random' or a scripted gait ('shift-and-lift', 'kick-and-swing') (default: zero)")
-    ap.add_argument("--task", default="walk", choices=["stand", "walk", "lift-leg"])
+    ap.add_argument("--policy", default="zero", help="a run folder, a policy file (.onnx), 'zero', 'random[:SEED]' or a scripted gait ('shift-and-lift', 'kick-and-swing') (default: zero)")
+    ap.add_argument("--task", default=None, choices=TASKS, help="default: a learned policy's own, else walk")
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many control steps")

@@ -9,7 +9,8 @@ produces lands in one folder:
 - ``checkpoints/`` (periodic), ``eval/evaluations.npz`` and ``best_model.zip`` (periodic
   deterministic evaluation on separate envs with synced normalisation);
 - ``model.zip`` (final policy), ``vecnormalize.pkl`` (observation normalisation),
-  ``policy.npz`` (the actor's weights and normalisation as plain arrays, framework-free),
+  ``policy.onnx`` (the exported policy: normalisation, deterministic actor and clipping, with
+  its contract; what rollouts, evaluation and the robot run, see ``python -m tripod_gym export``),
   ``learning_curve.png`` and ``summary.json``.
 """
 
@@ -21,7 +22,7 @@ import os
 import time
 from importlib import resources
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -60,42 +61,6 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
-
-
-def export_policy_npz(model: Any, vecnorm: Any, path: Path) -> None:
-    """Writes the deterministic actor as plain arrays: ``layer{k}_weight``/``_bias`` of the
-    MLP (tanh/ReLU named in ``activation``), the observation normalisation (``obs_mean``,
-    ``obs_var``, ``obs_clip``, ``obs_epsilon``) and the action bounds, so the policy can run
-    without torch (Rust inference on the robot reads this file)."""
-    import torch
-
-    arrays: dict[str, np.ndarray] = {}
-    policy = model.policy
-    layers: list[torch.nn.Linear] = []
-    if hasattr(policy, "mlp_extractor"):  # PPO
-        layers = [m for m in policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
-        layers.append(policy.action_net)
-        act = type(policy.activation_fn()).__name__
-        squash = False
-    else:  # SAC
-        layers = [m for m in policy.actor.latent_pi if isinstance(m, torch.nn.Linear)]
-        layers.append(policy.actor.mu)
-        act = "ReLU"
-        squash = True
-    for k, layer in enumerate(layers):
-        arrays[f"layer{k}_weight"] = layer.weight.detach().cpu().numpy().astype(np.float32)
-        arrays[f"layer{k}_bias"] = layer.bias.detach().cpu().numpy().astype(np.float32)
-    arrays["num_layers"] = np.array(len(layers))
-    arrays["activation"] = np.array(act)
-    arrays["tanh_squash"] = np.array(squash)
-    if vecnorm is not None:
-        arrays["obs_mean"] = vecnorm.obs_rms.mean.astype(np.float32)
-        arrays["obs_var"] = vecnorm.obs_rms.var.astype(np.float32)
-        arrays["obs_clip"] = np.array(vecnorm.clip_obs, dtype=np.float32)
-        arrays["obs_epsilon"] = np.array(vecnorm.epsilon, dtype=np.float32)
-    arrays["action_low"] = np.full(9, -1.0, np.float32)
-    arrays["action_high"] = np.full(9, 1.0, np.float32)
-    np.savez(path, **cast(dict[str, Any], arrays))
 
 
 def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -208,7 +173,9 @@ def train(args: argparse.Namespace) -> Path:
     vecnorm = train_env if isinstance(train_env, VecNormalize) else None
     if vecnorm is not None:
         vecnorm.save(str(run / "vecnormalize.pkl"))
-    export_policy_npz(model, vecnorm, run / "policy.npz")
+    from .export import export
+
+    export(run)
     curve = plot_learning_curve(run, f"{args.algo.upper()} on {env_id}")
     summary: dict[str, Any] = {"env_id": env_id, "algo": args.algo, "timesteps": budget,
                                "wall_secs": round(wall, 1),
@@ -220,7 +187,7 @@ def train(args: argparse.Namespace) -> Path:
         summary["eval_mean_return"] = data["results"].mean(axis=1).round(3).tolist()
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"done in {wall:.0f} s ({budget / wall:,.0f} env steps/s)")
-    print(f"  policy:        {run / 'model.zip'} (+ vecnormalize.pkl, policy.npz)")
+    print(f"  policy:        {run / 'model.zip'} (+ vecnormalize.pkl; policy.onnx: normalisation + actor, run in Rust)")
     print(f"  learning curve: {curve}")
     print(f"  tensorboard:   tensorboard --logdir {run / 'tensorboard'}")
     print(f"  evaluate:      python -m tripod_gym evaluate {run}")

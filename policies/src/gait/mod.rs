@@ -1,13 +1,12 @@
 //! Scripted gaits: the thesis's motions as controllers that produce the env's actions, so
-//! they stand in for a policy anywhere one is accepted (`tripod rollout --policy
-//! shift-and-lift|kick-and-swing`, `python -m tripod_gym rollout|sim2sim --policy ...`,
-//! `tripod_gym.gaits`). They are the baseline a learned gait has to beat.
+//! they stand in for a policy anywhere one is accepted (the policy specs
+//! `shift-and-lift` and `kick-and-swing`, `tripod_gym.gaits`). They are the baseline a learned gait has to beat.
 //!
 //! Both gaits move one leg at a time (the only static-to-dynamic gaits a tripod has, thesis
 //! section 3.2.4), in the order a, b, c, then a, c, b (mirror images, so the sideways drift a
 //! fixed a, b, c order builds up cancels in part: measured 0.13 -> 0.09 m in 10 s). One pass
 //! over the three legs is a *cycle*. Every foot target is turned into joint angles by the
-//! closed-form inverse kinematics of [`crate::analysis::kinematics`], then into position-mode
+//! closed-form inverse kinematics of [`tripod_env::analysis::kinematics`], then into position-mode
 //! actions around the nominal pose. The plan is made in the frame the robot was reset in and
 //! does not read the robot's state (open loop, as the thesis's motion generator is); with
 //! `follow_command` it reads the walk task's velocity command from the observation.
@@ -52,7 +51,7 @@
 //! foot is planted and rolls the robot about the stance feet's line towards that line, so
 //! that after lift-off the two-leg stance rises, stops short of the support line and falls
 //! back, giving the swing leg the whole rise and fall (`swing_secs`) to reposition. The kick
-//! is planned with the two-leg pendulum of [`crate::analysis::pendulum::two_leg_stance`]
+//! is planned with the two-leg pendulum of [`tripod_env::analysis::pendulum::two_leg_stance`]
 //! built from the robot's real mass distribution (the thesis's eqs. 3.94-3.96, which need
 //! the kick's angular velocity `phi'_0 = -w phi_0 tanh(w T / 2)` in the small-angle case; we
 //! solve the nonlinear pendulum for it by bisection): the angular velocity that brings the
@@ -68,373 +67,29 @@
 //! model". The kick is planned once per leg for the straight-ahead pose (turning changes the
 //! pose a little; the plan does not re-solve for it).
 
+mod config;
+mod kick;
+mod plan;
+mod repositioning;
+
 use std::f64::consts::PI;
 
 use nalgebra::{
     Isometry3, Point3, Rotation2, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
 };
-use serde::{Deserialize, Serialize};
+use tripod_env::action::ActionMap;
+use tripod_env::analysis::kinematics::{KneeBranch, LegGeometry};
+use tripod_env::analysis::pendulum::two_leg_stance;
+use tripod_env::motor::ControlMode;
+use tripod_env::observation::ObservationLayout;
+use tripod_env::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
+use tripod_env::{EnvConfig, Error, Result};
 
-use crate::analysis::kinematics::{KneeBranch, LegGeometry};
-use crate::analysis::pendulum::{two_leg_stance, RollingPendulum};
-use crate::config::EnvConfig;
-use crate::error::{Error, Result};
-use crate::motor::ControlMode;
-use crate::observation::ObservationLayout;
-use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
-use crate::validate;
-
-/// Which scripted gait.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum GaitKind {
-    /// Shift the centre of pressure towards the support line, then lift and swing.
-    ShiftAndLift,
-    /// Kick off with the swing leg, swing it during the two-leg stance's rise and fall.
-    KickAndSwing,
-}
-
-impl GaitKind {
-    /// Every gait.
-    pub const ALL: [GaitKind; 2] = [GaitKind::ShiftAndLift, GaitKind::KickAndSwing];
-
-    /// The gait's name on command lines (`shift-and-lift`, `kick-and-swing`).
-    pub fn name(self) -> &'static str {
-        match self {
-            GaitKind::ShiftAndLift => "shift-and-lift",
-            GaitKind::KickAndSwing => "kick-and-swing",
-        }
-    }
-
-    /// The gait called `name`.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == name)
-    }
-}
-
-/// How a swing repositions its foot relative to the two stance feet (our reading of the
-/// thesis's fig. 3.10, see the module docs).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Repositioning {
-    /// Away from the stance feet's support line (within 45 degrees of its outward normal).
-    A,
-    /// Along the support line, counter-clockwise about the support triangle.
-    B,
-    /// Along the support line, clockwise about the support triangle.
-    C,
-    /// Towards the support line (within 45 degrees of its inward normal): between the
-    /// stance legs.
-    D,
-}
-
-impl Repositioning {
-    /// Every type, in the order of [`ScriptedGait::repositioning_counts`].
-    pub const ALL: [Repositioning; 4] = [
-        Repositioning::A,
-        Repositioning::B,
-        Repositioning::C,
-        Repositioning::D,
-    ];
-
-    /// The type of a step of the swing foot from `from` to `to` (horizontal, any frame),
-    /// given the two stance feet; `None` for a step shorter than 1 mm (no repositioning).
-    pub fn classify(
-        stance: [Vector2<f64>; 2],
-        from: Vector2<f64>,
-        to: Vector2<f64>,
-    ) -> Option<Self> {
-        let step = to - from;
-        if step.norm() < MIN_STEP_M {
-            return None;
-        }
-        let line = stance[1] - stance[0];
-        let mut outward = Vector2::new(-line.y, line.x).normalize();
-        if outward.dot(&(from - stance[0])) < 0.0 {
-            outward = -outward;
-        }
-        let cos = outward.dot(&step) / step.norm();
-        let half_quarter = std::f64::consts::FRAC_1_SQRT_2;
-        Some(if cos >= half_quarter {
-            Repositioning::A
-        } else if cos <= -half_quarter {
-            Repositioning::D
-        } else if outward.perp(&step) > 0.0 {
-            Repositioning::B
-        } else {
-            Repositioning::C
-        })
-    }
-
-    /// The type's letter.
-    pub fn letter(self) -> &'static str {
-        match self {
-            Repositioning::A => "A",
-            Repositioning::B => "B",
-            Repositioning::C => "C",
-            Repositioning::D => "D",
-        }
-    }
-}
-
-/// Parameters of a [`ScriptedGait`]. `kind` names the gait and picks the defaults; what
-/// runs follows the fields (a `kick_secs` > 0 kicks whatever the kind). Defaults depend on
-/// the gait: [`GaitConfig::for_kind`]
-/// (the `(default: X)` below are shift-and-lift's; kick-and-swing's differ where noted);
-/// [`GaitConfig::from_toml_str`] applies overrides over the chosen gait's defaults.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GaitConfig {
-    /// Which gait (default: shift-and-lift).
-    pub kind: GaitKind,
-    /// Body displacement per cycle without a command, m (default: 0.06; kick-and-swing 0.08).
-    pub step_length_m: f64,
-    /// Direction of that displacement in the body frame, rad (default: 0, forward, towards
-    /// leg a).
-    pub heading_rad: f64,
-    /// Body rotation per cycle without a command, rad, counter-clockwise (default: 0).
-    pub turn_step_rad: f64,
-    /// Read the walk task's velocity command from the observation (forward, lateral, yaw
-    /// rate) and step to track it, clamped to the limits below; tasks without a command
-    /// use the configured step (default: true).
-    pub follow_command: bool,
-    /// Largest body displacement per cycle a command can ask for, m (default: 0.08).
-    pub max_step_length_m: f64,
-    /// Largest body rotation per cycle a command can ask for, rad (default: 0.3).
-    pub max_turn_step_rad: f64,
-    /// Foot clearance at mid-swing, m (default: 0.03).
-    pub lift_height_m: f64,
-    /// Fraction of the way from the feet's centroid to the stance feet's midpoint the
-    /// platform moves before a swing, 0..1 (default: 0.5; kick-and-swing 0.3).
-    pub shift_fraction: f64,
-    /// Duration of each three-leg platform move, s (default: 0.3; kick-and-swing 0.25).
-    pub shift_secs: f64,
-    /// Duration of the kick before lift-off, s; 0 for none (default: 0; kick-and-swing
-    /// 0.12).
-    pub kick_secs: f64,
-    /// Duration of each swing, lift-off to touchdown, s (default: 0.16; kick-and-swing
-    /// 0.25).
-    pub swing_secs: f64,
-    /// How far the platform sinks at the start, m (default: 0.03).
-    pub lower_m: f64,
-    /// Duration of the initial lowering, s (default: 0.5).
-    pub settle_secs: f64,
-}
-
-impl Default for GaitConfig {
-    fn default() -> Self {
-        Self::shift_and_lift()
-    }
-}
-
-impl GaitConfig {
-    /// The shift-and-lift gait's defaults.
-    pub fn shift_and_lift() -> Self {
-        Self {
-            kind: GaitKind::ShiftAndLift,
-            step_length_m: 0.06,
-            heading_rad: 0.0,
-            turn_step_rad: 0.0,
-            follow_command: true,
-            max_step_length_m: 0.08,
-            max_turn_step_rad: 0.3,
-            lift_height_m: 0.03,
-            shift_fraction: 0.5,
-            shift_secs: 0.3,
-            kick_secs: 0.0,
-            swing_secs: 0.16,
-            lower_m: 0.03,
-            settle_secs: 0.5,
-        }
-    }
-
-    /// The kick-and-swing gait's defaults.
-    pub fn kick_and_swing() -> Self {
-        Self {
-            kind: GaitKind::KickAndSwing,
-            step_length_m: 0.08,
-            shift_fraction: 0.3,
-            shift_secs: 0.25,
-            kick_secs: 0.12,
-            swing_secs: 0.25,
-            ..Self::shift_and_lift()
-        }
-    }
-
-    /// The defaults of gait `kind`.
-    pub fn for_kind(kind: GaitKind) -> Self {
-        match kind {
-            GaitKind::ShiftAndLift => Self::shift_and_lift(),
-            GaitKind::KickAndSwing => Self::kick_and_swing(),
-        }
-    }
-
-    /// Parses TOML overrides (`GaitConfig` fields) over the defaults of the gait named by
-    /// its `kind` key, else of `kind`, and validates the result.
-    pub fn from_toml_str(kind: GaitKind, text: &str) -> Result<Self> {
-        let parse_err = |message: String| Error::ConfigParse {
-            origin: None,
-            message,
-        };
-        let overrides: toml::Table =
-            toml::from_str(text).map_err(|e| parse_err(format!("gait: {e}")))?;
-        let kind = match overrides.get("kind") {
-            None => kind,
-            Some(v) => v.as_str().and_then(GaitKind::from_name).ok_or_else(|| {
-                parse_err(format!(
-                    "gait.kind = {v}: one of shift-and-lift, kick-and-swing"
-                ))
-            })?,
-        };
-        let mut table = toml::Table::try_from(Self::for_kind(kind))
-            .expect("every gait field is representable in TOML");
-        table.extend(overrides);
-        let cfg: Self = table
-            .try_into()
-            .map_err(|e: toml::de::Error| parse_err(format!("gait: {e}")))?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Checks every field's range.
-    pub fn validate(&self) -> Result<()> {
-        let p = "gait";
-        validate::positive(p, "shift_secs", self.shift_secs)?;
-        validate::positive(p, "swing_secs", self.swing_secs)?;
-        validate::positive(p, "settle_secs", self.settle_secs)?;
-        validate::non_negative(p, "step_length_m", self.step_length_m)?;
-        validate::non_negative(p, "lift_height_m", self.lift_height_m)?;
-        validate::non_negative(p, "lower_m", self.lower_m)?;
-        validate::non_negative(p, "kick_secs", self.kick_secs)?;
-        validate::non_negative(p, "max_step_length_m", self.max_step_length_m)?;
-        validate::non_negative(p, "max_turn_step_rad", self.max_turn_step_rad)?;
-        validate::in_range(p, "shift_fraction", self.shift_fraction, 0.0, 1.0)?;
-        validate::finite(p, "heading_rad", self.heading_rad)?;
-        validate::finite(p, "turn_step_rad", self.turn_step_rad)
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Phase {
-    Lower,
-    Shift,
-    Kick,
-    Swing,
-}
-
-/// Steps shorter than this are no step: the foot stays down, m.
-const MIN_STEP_M: f64 = 1e-3;
-
-/// Swing order: a, b, c, then a, c, b (two cycles).
-const ORDER: [usize; 6] = [0, 1, 2, 0, 2, 1];
-
-/// Minimum-jerk time law: 0 -> 1 with zero velocity and acceleration at both ends.
-fn min_jerk(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-}
-
-/// A planar pose: position and yaw in the reset frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Pose2 {
-    xy: Vector2<f64>,
-    yaw: f64,
-}
-
-impl Pose2 {
-    const IDENTITY: Pose2 = Pose2 {
-        xy: Vector2::new(0.0, 0.0),
-        yaw: 0.0,
-    };
-
-    /// A point given in this pose's frame, in the reset frame.
-    fn apply(&self, p: Vector2<f64>) -> Vector2<f64> {
-        self.xy + Rotation2::new(self.yaw) * p
-    }
-
-    /// This pose moved by `delta`, given in this pose's frame.
-    fn then(&self, delta: Pose2) -> Pose2 {
-        Pose2 {
-            xy: self.apply(delta.xy),
-            yaw: self.yaw + delta.yaw,
-        }
-    }
-}
-
-/// The planned kick and two-leg roll of one leg's swing.
-#[derive(Clone, Debug, PartialEq)]
-struct KickPlan {
-    /// Angular velocity about the stance feet's line at lift-off, rad/s (< 0: towards it).
-    rate_rad_per_s: f64,
-    /// Roll about that line (positive towards the swing leg) through the swing, sampled
-    /// every `KICK_PLAN_DT_SECS` from lift-off, rad.
-    roll_rad: Vec<f64>,
-}
-
-const KICK_PLAN_DT_SECS: f64 = 1e-3;
-
-/// Fraction of the swing over which the swing foot's targets move from the rolled body's
-/// frame to the level body's.
-const SWING_ROLL_RELEASE: f64 = 0.3;
-
-impl KickPlan {
-    /// The angular velocity that brings `pendulum` back from the kick to `phi0` after
-    /// `swing_secs`, with the kick's constant angular acceleration over `kick_secs` (so it
-    /// lifts off at `phi0 + rate * kick_secs / 2`). Bisection: a stronger kick returns
-    /// later, a kick past the support line never (it tips the other way).
-    fn solve(pendulum: &RollingPendulum, phi0: f64, kick_secs: f64, swing_secs: f64) -> Self {
-        let run = |rate: f64| {
-            pendulum.simulate(
-                phi0 + rate * kick_secs / 2.0,
-                rate,
-                swing_secs,
-                KICK_PLAN_DT_SECS,
-                |_| 0.0,
-            )
-        };
-        // Angle at landing minus phi0: > 0 for a kick too weak (it has fallen further).
-        let miss = |rate: f64| run(rate).phi_rad.last().copied().unwrap_or(phi0) - phi0;
-        let (mut weak, mut strong) = (0.0, -50.0);
-        if miss(weak) <= 0.0 {
-            // It does not fall back within the swing without a kick: none is needed.
-            strong = 0.0;
-        } else if miss(strong) > 0.0 {
-            // Even a 50 rad/s kick does not bring it back in time (a swing far too long
-            // for this pendulum): plan the strongest, the best there is.
-            weak = strong;
-        }
-        for _ in 0..60 {
-            let mid = 0.5 * (weak + strong);
-            if miss(mid) > 0.0 {
-                weak = mid;
-            } else {
-                strong = mid;
-            }
-        }
-        let rate = 0.5 * (weak + strong);
-        let traj = run(rate);
-        Self {
-            rate_rad_per_s: rate,
-            roll_rad: traj.phi_rad.iter().map(|p| p - phi0).collect(),
-        }
-    }
-
-    /// Planned roll `t` s into the kick (constant angular acceleration from rest).
-    fn roll_in_kick(&self, t: f64, kick_secs: f64) -> f64 {
-        let t = t.clamp(0.0, kick_secs);
-        self.rate_rad_per_s * t * t / (2.0 * kick_secs)
-    }
-
-    /// Planned roll `t` s after lift-off (linear interpolation of the samples).
-    fn roll_in_swing(&self, t: f64) -> f64 {
-        let x = (t / KICK_PLAN_DT_SECS).max(0.0);
-        let k = x.floor() as usize;
-        match (self.roll_rad.get(k), self.roll_rad.get(k + 1)) {
-            (Some(a), Some(b)) => a + (b - a) * (x - k as f64),
-            (Some(a), None) => *a,
-            _ => self.roll_rad.last().copied().unwrap_or(0.0),
-        }
-    }
-}
+pub use config::{GaitConfig, GaitKind};
+use kick::{KickPlan, SWING_ROLL_RELEASE};
+use plan::{centroid, level_pose, min_jerk, Phase, Pose2, ORDER};
+pub use repositioning::Repositioning;
+use repositioning::MIN_STEP_M;
 
 /// A scripted gait (see the module docs). One instance per env; call
 /// [`ScriptedGait::reset`] whenever that env resets and [`ScriptedGait::act`] once per step.
@@ -444,7 +99,7 @@ pub struct ScriptedGait {
     model: RobotModel,
     geometry: LegGeometry,
     nominal: [f64; 3],
-    action_scale_rad: f64,
+    action_map: ActionMap,
     control_dt_secs: f64,
     /// Base height above the foot centres at the nominal pose, m.
     standing_height_m: f64,
@@ -508,7 +163,7 @@ impl ScriptedGait {
             model,
             geometry,
             nominal,
-            action_scale_rad: env.motor.position_action_scale_rad,
+            action_map: ActionMap::of(env),
             control_dt_secs: env.sim.control_dt_secs(),
             standing_height_m,
             command_offset,
@@ -848,9 +503,7 @@ impl ScriptedGait {
         self.advance(self.control_dt_secs, obs);
         let (q, unreachable) = self.targets_and_unreachable();
         self.unreachable_targets += unreachable;
-        std::array::from_fn(|j| {
-            ((q[j] - self.nominal[j % 3]) / self.action_scale_rad).clamp(-1.0, 1.0) as f32
-        })
+        self.action_map.action_for_targets(&q)
     }
 
     fn advance(&mut self, dt: f64, obs: Option<&[f32]>) {
@@ -939,22 +592,11 @@ impl ScriptedGait {
     }
 }
 
-fn centroid(points: &[Vector2<f64>; NUM_LEGS]) -> Vector2<f64> {
-    points.iter().sum::<Vector2<f64>>() / NUM_LEGS as f64
-}
-
-fn level_pose(body: Pose2, height_m: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(body.xy.x, body.xy.y, height_m),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), body.yaw),
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analysis::pendulum::small_angle_phi;
-    use crate::task::TaskKind;
+    use tripod_env::analysis::pendulum::{small_angle_phi, RollingPendulum};
+    use tripod_env::task::TaskKind;
 
     fn walk_env() -> EnvConfig {
         let mut env = EnvConfig::default();

@@ -1,0 +1,391 @@
+//! The `tripod` command line: batch rollouts to MCAP, file inspection, replay and recovery.
+//! One implementation for the `tripod` binary and `python -m tripod_gym rollout` (which
+//! forwards here through the bindings), so both take the same flags and write the same
+//! metadata. Binary code: it reports with `anyhow`, the library's APIs with typed errors.
+//!
+//! ```text
+//! tripod rollout --task walk --policy random|zero|shift-and-lift|kick-and-swing|FILE.onnx|RUN --envs 64 --episodes 1000 --out DIR
+//! tripod info FILE_OR_DIR
+//! tripod replay FILE_OR_DIR --episode K [--out REPLAY.mcap]
+//! tripod recover KILLED.mcap --out RECOVERED.mcap
+//! ```
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
+use tripod_policies::{env_config_for, PolicyBatch, PolicySpec};
+
+use crate::{
+    read_recording, recover, replay_episode, Compression, Recorder, RecorderOptions, WriterOptions,
+};
+
+#[derive(Parser)]
+#[command(
+    name = "tripod",
+    version,
+    about = "tripod-gym rollouts to MCAP: generate, inspect, replay, recover"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+fn task_names() -> Vec<&'static str> {
+    TaskKind::ALL.iter().map(|t| t.name()).collect()
+}
+
+fn policy_help() -> String {
+    format!(
+        "Policy: {}, a policy file (.onnx, `python -m tripod_gym export`) or a run folder \
+         holding policy.onnx; `random` takes --seed",
+        PolicySpec::named().join(", ")
+    )
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a policy in N envs and record every episode.
+    Rollout {
+        /// Task (overrides the config's; default: a learned policy's own, else walk).
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(task_names()))]
+        task: Option<String>,
+        #[arg(long, default_value = "random", help = policy_help())]
+        policy: String,
+        /// Envs stepped together.
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        /// Complete episodes to record.
+        #[arg(long, default_value_t = 1000)]
+        episodes: u64,
+        /// Output directory (shards `rollout-00000.mcap`, ...).
+        #[arg(long)]
+        out: PathBuf,
+        /// Env config (TOML; default: a learned policy's own, else the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Episode step limit (overrides the config's).
+        #[arg(long)]
+        max_episode_steps: Option<usize>,
+        /// Base seed: env i starts from seed + i.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Start a new shard after this many episodes.
+        #[arg(long)]
+        shard_episodes: Option<u64>,
+        /// Start a new shard after this many MB of messages (uncompressed).
+        #[arg(long)]
+        shard_mb: Option<u64>,
+        /// Envs that get the 3D and joint channels (comma-separated; empty for none).
+        #[arg(long, default_value = "0", value_delimiter = ',')]
+        heavy_envs: Vec<String>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Chunk compression: zstd (level -1), zstd:LEVEL, lz4 or none.
+        #[arg(long, default_value = "zstd")]
+        compression: String,
+        /// No progress bar.
+        #[arg(long, visible_alias = "no-progress")]
+        quiet: bool,
+    },
+    /// Summarise a recording: channels, message counts, episodes.
+    Info {
+        /// A file or a directory of shards.
+        path: PathBuf,
+    },
+    /// Re-simulate an episode from its seed, config and actions and check it bit for bit.
+    Replay {
+        /// A file or a directory of shards.
+        path: PathBuf,
+        /// Episode id.
+        #[arg(long)]
+        episode: u64,
+        /// Also record the replay to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Rebuild a file whose writer was killed, keeping every complete chunk.
+    Recover {
+        /// The damaged file.
+        input: PathBuf,
+        /// Where to write the repaired file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Runs the command line `args` (the first is the program name) and returns the exit
+/// status: 0 done, 1 error (one line on stderr), 2 usage or replay mismatch, 130 interrupted.
+pub fn main<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return e.exit_code();
+        }
+    };
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("tripod: error: {e:#}");
+            1
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Rollout {
+            task,
+            policy,
+            envs,
+            episodes,
+            out,
+            config,
+            max_episode_steps,
+            seed,
+            shard_episodes,
+            shard_mb,
+            heavy_envs,
+            threads,
+            compression,
+            quiet,
+        } => {
+            let policy: PolicySpec = policy.parse().context("--policy")?;
+            let cfg = match &config {
+                Some(p) => Some(EnvConfig::from_toml_file(p)?),
+                None => None,
+            };
+            let mut cfg = env_config_for(&policy, cfg)?;
+            match task.as_deref().map(TaskKind::from_name) {
+                Some(Some(kind)) => cfg.task.kind = kind,
+                Some(None) => unreachable!("clap checked the task name"),
+                None if policy.file().is_none() && config.is_none() => {
+                    cfg.task.kind = TaskKind::Walk
+                }
+                None => {}
+            }
+            if let Some(m) = max_episode_steps {
+                cfg.task.max_episode_steps = m;
+            }
+            let heavy: Vec<usize> = heavy_envs
+                .iter()
+                .filter(|s| !s.is_empty())
+                .map(|s| {
+                    s.parse()
+                        .with_context(|| format!("--heavy-envs: {s:?} is not an env index"))
+                })
+                .collect::<Result<_>>()?;
+            let compression: Compression = compression.parse().context("--compression")?;
+            rollout(RolloutArgs {
+                cfg,
+                policy,
+                envs,
+                episodes,
+                out,
+                seed,
+                shard_episodes,
+                shard_bytes: shard_mb.map(|m| m << 20),
+                heavy,
+                threads,
+                compression,
+                quiet,
+            })
+        }
+        Command::Info { path } => {
+            let rec = read_recording(&path)?;
+            let i = &rec.info;
+            println!(
+                "{}: format version {}, tripod-gym {}",
+                path.display(),
+                i.format_version,
+                i.tripod_gym_version
+            );
+            println!(
+                "task {}, {} envs, observation {}, action {}, policy {}",
+                i.task, i.num_envs, i.observation_dim, i.action_dim, i.policy
+            );
+            println!("messages per channel:");
+            for (topic, n) in &rec.message_counts {
+                println!("  {topic:<24} {n}");
+            }
+            let steps: usize = rec.episodes.iter().map(|e| e.len()).sum();
+            let mean_return = rec
+                .episodes
+                .iter()
+                .map(|e| e.end.episode_return)
+                .sum::<f64>()
+                / rec.episodes.len().max(1) as f64;
+            println!(
+                "{} complete episodes ({} transitions, mean return {mean_return:.3}), {} incomplete",
+                rec.episodes.len(),
+                steps,
+                rec.incomplete_episodes
+            );
+            Ok(0)
+        }
+        Command::Replay { path, episode, out } => {
+            let rec = read_recording(&path)?;
+            let report = replay_episode(&rec, episode, out.as_deref())
+                .with_context(|| format!("replaying {}", path.display()))?;
+            match &report.first_mismatch {
+                None => {
+                    println!(
+                        "episode {episode}: {} steps replayed, bit-identical",
+                        report.steps
+                    );
+                    Ok(0)
+                }
+                Some(m) => {
+                    println!(
+                        "episode {episode}: MISMATCH at step {} in {}[{}]: recorded {}, replayed {}",
+                        m.step, m.field, m.element, m.recorded, m.replayed
+                    );
+                    Ok(2)
+                }
+            }
+        }
+        Command::Recover { input, out } => {
+            let r = recover(&input, &out)?;
+            println!(
+                "{}: {} messages in {} complete chunks and {} metadata/attachments copied to {}",
+                input.display(),
+                r.messages,
+                r.chunks,
+                r.metadata_and_attachments,
+                out.display()
+            );
+            match &r.stopped_at {
+                Some(why) => println!(
+                    "reading stopped at the first damaged record ({why}); the rest is lost"
+                ),
+                None if r.input_was_complete => println!("the input was complete"),
+                None => println!("the input ended without its data-end record"),
+            }
+            Ok(0)
+        }
+    }
+}
+
+struct RolloutArgs {
+    cfg: EnvConfig,
+    policy: PolicySpec,
+    envs: usize,
+    episodes: u64,
+    out: PathBuf,
+    seed: u64,
+    shard_episodes: Option<u64>,
+    shard_bytes: Option<u64>,
+    heavy: Vec<usize>,
+    threads: Option<usize>,
+    compression: Compression,
+    quiet: bool,
+}
+
+fn rollout(a: RolloutArgs) -> Result<i32> {
+    // Ctrl-C / SIGTERM end the loop; the files are then finished properly.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing signal handlers")?;
+    }
+    let mut vec = VecEnv::new(a.cfg, a.envs, a.threads, AutoresetMode::NextStep)?;
+    let mut policy = PolicyBatch::new(&a.policy, vec.env(0).config(), a.envs, a.seed)?;
+    let writer = WriterOptions::new()
+        .compression(a.compression)
+        .shard_max_bytes(a.shard_bytes)
+        .create_shards(&a.out, "rollout")?;
+    let mut rec = Recorder::new(
+        writer,
+        &vec,
+        RecorderOptions::new()
+            .heavy_envs(a.heavy)
+            .policy(policy.name())
+            .shard_max_episodes(a.shard_episodes),
+    )?;
+    vec.reset(Seeds::Base(a.seed))?;
+    rec.record_reset(&vec, None, Seeds::Base(a.seed))?;
+    let mut actions = vec![0.0f32; a.envs * NUM_JOINTS];
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(a.episodes)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} episodes {msg} [{elapsed_precise} < {eta_precise}]",
+        )
+        .expect("valid template"),
+    );
+    let t0 = Instant::now();
+    let mut interrupted = false;
+    while rec.episodes_completed() < a.episodes {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        policy.act(&vec.buffers().observations, &mut actions)?;
+        vec.step(&actions)?;
+        rec.record_step(&vec, &actions)?;
+        // An env reset in this step starts its policy's episode over for the next one.
+        policy.reset_where(&vec.buffers().reset_in_step);
+        if rec.steps() % 16 == 0 {
+            let secs = t0.elapsed().as_secs_f64();
+            let s = rec.stats();
+            bar.set_position(rec.episodes_completed().min(a.episodes));
+            bar.set_message(format!(
+                "{:.0} steps/s, {:.1} MB",
+                rec.steps() as f64 * a.envs as f64 / secs,
+                s.message_bytes as f64 / 1e6
+            ));
+        }
+    }
+    bar.finish_and_clear();
+    let steps = rec.steps();
+    let completed = rec.episodes_completed();
+    let summary = rec.finish()?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "{completed} episodes, {} env steps in {secs:.1} s ({:.0} env steps/s); {} files, {:.1} MB on disk ({:.1} MB of messages), writer stalls {:.2} s",
+        steps * a.envs as u64,
+        steps as f64 * a.envs as f64 / secs,
+        summary.files.len(),
+        summary.file_bytes as f64 / 1e6,
+        summary.stats.message_bytes as f64 / 1e6,
+        summary.stats.stall_secs
+    );
+    for f in &summary.files {
+        println!("  {}", f.display());
+    }
+    let report = serde_json::json!({
+        "policy": policy.name(),
+        "episodes": completed,
+        "env_steps": steps * a.envs as u64,
+        "wall_secs": secs,
+        "env_steps_per_sec": steps as f64 * a.envs as f64 / secs,
+        "files": summary.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+        "file_bytes": summary.file_bytes,
+        "message_bytes": summary.stats.message_bytes,
+        "writer_stall_secs": summary.stats.stall_secs,
+        "interrupted": interrupted,
+    });
+    std::fs::write(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&report).expect("plain data"),
+    )
+    .with_context(|| format!("writing {}", a.out.join("summary.json").display()))?;
+    if interrupted {
+        eprintln!("tripod: interrupted: the files above are complete and readable; {completed} of {} episodes recorded", a.episodes);
+        return Ok(130);
+    }
+    Ok(0)
+}
