@@ -16,7 +16,9 @@ if [ ! -f "$stamp" ] || ! cmp -s trainer-bridge/requirements-dev.txt "$stamp"; t
     .venv/bin/python -m pip install --quiet -r trainer-bridge/requirements-dev.txt
     cp trainer-bridge/requirements-dev.txt "$stamp"
 fi
-echo "==> building the native module (maturin, release)"
+# TRIPOD_PROFILE: the cargo profile (default release; scripts/test.sh uses ci).
+profile="${TRIPOD_PROFILE:-release}"
+echo "==> building the native module (maturin, $profile)"
 VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH" \
-    .venv/bin/maturin develop --release --quiet -m trainer-bridge/Cargo.toml
+    .venv/bin/maturin develop --profile "$profile" --quiet -m trainer-bridge/Cargo.toml
 .venv/bin/python -c "import tripod_gym; print('tripod_gym', tripod_gym.__version__, 'ready in .venv')"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
@@ -22,9 +23,12 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture(scope="session")
 def tripod_bin() -> Path:
-    """The `tripod` binary (built here if the Rust tests have not built it)."""
+    """The `tripod` binary of the cargo profile in TRIPOD_PROFILE (default release; built
+    here if the Rust tests have not built it)."""
     root = Path(__file__).resolve().parents[2]
-    exe = root / "target" / "release" / "tripod"
+    profile = os.environ.get("TRIPOD_PROFILE", "release")
+    exe = root / "target" / profile / "tripod"
     if not exe.exists():
-        subprocess.run(["cargo", "build", "--release", "-q", "--bin", "tripod"], cwd=root, check=True)
+        subprocess.run(["cargo", "build", "--profile", profile, "-q", "--bin", "tripod"], cwd=root,
+                       check=True)
     return exe

@@ -23,7 +23,8 @@ def clean(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A virtualenv with the wheel of this tree and its base dependencies only."""
     base = tmp_path_factory.mktemp("clean")
     maturin = Path(sys.executable).parent / "maturin"
-    r = subprocess.run([str(maturin), "build", "--release", "--quiet", "-m",
+    profile = os.environ.get("TRIPOD_PROFILE", "release")  # the native module's own build
+    r = subprocess.run([str(maturin), "build", "--profile", profile, "--quiet", "-m",
                         str(ROOT / "trainer-bridge" / "Cargo.toml"), "--out", str(base / "wheels"),
                         "--interpreter", sys.executable], capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, r.stderr[-3000:]

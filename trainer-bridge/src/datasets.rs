@@ -11,7 +11,7 @@ use tripod_datasets::{
     Compression, Error, Recorder, RecorderOptions, RolloutWriter, WriteSummary, WriterOptions,
 };
 
-use crate::error::{guard, raise, to_py};
+use crate::error::{guard, py_str, raise, to_py};
 
 /// Parses `zstd`, `zstd:LEVEL`, `lz4` or `none`.
 pub fn parse_compression(py: Python<'_>, name: &str) -> PyResult<Compression> {
@@ -113,11 +113,7 @@ pub fn recording_summary(
 /// Converts a datasets error into the matching Python exception.
 pub fn dataset_error_to_py(py: Python<'_>, err: Error) -> PyErr {
     let msg = err.to_string();
-    let s = |v: String| -> Py<PyAny> {
-        v.into_pyobject(py)
-            .map(|b| b.into_any().unbind())
-            .unwrap_or_else(|_| py.None())
-    };
+    let s = |v: String| py_str(py, v);
     match err {
         Error::Env(e) => to_py(py, e),
         Error::Io { path, .. } => raise(

@@ -151,11 +151,7 @@ pub fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> 
 pub fn policy_to_py(py: Python<'_>, err: tripod_policies::Error) -> PyErr {
     use tripod_policies::Error as P;
     let msg = err.to_string();
-    let s = |v: String| -> Py<PyAny> {
-        v.into_pyobject(py)
-            .map(|b| b.into_any().unbind())
-            .unwrap_or_else(|_| py.None())
-    };
+    let s = |v: String| py_str(py, v);
     match err {
         P::Spec { spec, reason } => raise(
             py,
@@ -193,4 +189,11 @@ pub fn policy_to_py(py: Python<'_>, err: tripod_policies::Error) -> PyErr {
         P::Env(e) => to_py(py, e),
         P::Inference(_) => raise(py, "PolicyError", msg, &[]),
     }
+}
+
+/// A Rust string as a Python object (None if Python cannot make one).
+pub fn py_str(py: Python<'_>, v: String) -> Py<PyAny> {
+    v.into_pyobject(py)
+        .map(|b| b.into_any().unbind())
+        .unwrap_or_else(|_| py.None())
 }

@@ -28,7 +28,7 @@ import argparse
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,9 +73,11 @@ def reference_forward(spec: ActorSpec, obs: NDArray[Any]) -> NDArray[np.float32]
     if spec.obs_mean is not None and spec.obs_var is not None:
         x = np.clip((x - spec.obs_mean) / np.sqrt(spec.obs_var + spec.obs_epsilon),
                     -spec.obs_clip, spec.obs_clip)
-    act = {"Tanh": np.tanh, "ReLU": lambda v: np.maximum(v, 0.0),
-           "ELU": lambda v: np.where(v > 0, v, np.expm1(np.minimum(v, 0.0))),
-           "Sigmoid": lambda v: 1.0 / (1.0 + np.exp(-v))}[spec.activation]
+    acts: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
+        "Tanh": np.tanh, "ReLU": lambda v: np.maximum(v, 0.0),
+        "ELU": lambda v: np.where(v > 0, v, np.expm1(np.minimum(v, 0.0))),
+        "Sigmoid": lambda v: 1.0 / (1.0 + np.exp(-v))}
+    act = acts[spec.activation]
     for k, (w, b) in enumerate(spec.layers):
         x = x @ np.asarray(w, np.float64).T + b
         if k < len(spec.layers) - 1:
@@ -206,7 +208,10 @@ def export(run: Path, out: Path | None = None) -> Path:
         raise ExportError(f"{run}: not a run folder (no model.zip and config.toml)")
     hp = yaml.safe_load((run / "hyperparams.yml").read_text()) if (run / "hyperparams.yml").exists() else {}
     algo = str(hp.get("algo", "ppo"))
-    cls = {"ppo": PPO, "sac": SAC}.get(algo)
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    cls = algos.get(algo)
     if cls is None:
         raise ExportError(f"algo {algo!r}: the exporter handles ppo and sac")
     model = cls.load(run / "model.zip", device="cpu")
