@@ -19,7 +19,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
-use tripod_policies::{env_config_for, PolicyBatch, PolicySpec};
+use tripod_policies::{LoadedSpec, PolicySpec};
 
 use crate::{
     read_recording, recover, replay_episode, Compression, Recorder, RecorderOptions, WriterOptions,
@@ -161,16 +161,16 @@ fn run(cli: Cli) -> Result<i32> {
             compression,
             quiet,
         } => {
-            let policy: PolicySpec = policy.parse().context("--policy")?;
+            let policy = LoadedSpec::load(policy.parse::<PolicySpec>().context("--policy")?)?;
             let cfg = match &config {
                 Some(p) => Some(EnvConfig::from_toml_file(p)?),
                 None => None,
             };
-            let mut cfg = env_config_for(&policy, cfg)?;
+            let mut cfg = policy.env_config(cfg);
             match task.as_deref().map(TaskKind::from_name) {
                 Some(Some(kind)) => cfg.task.kind = kind,
                 Some(None) => unreachable!("clap checked the task name"),
-                None if policy.file().is_none() && config.is_none() => {
+                None if policy.model().is_none() && config.is_none() => {
                     cfg.task.kind = TaskKind::Walk
                 }
                 None => {}
@@ -279,7 +279,7 @@ fn run(cli: Cli) -> Result<i32> {
 
 struct RolloutArgs {
     cfg: EnvConfig,
-    policy: PolicySpec,
+    policy: LoadedSpec,
     envs: usize,
     episodes: u64,
     out: PathBuf,
@@ -299,7 +299,7 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
         signal_hook::flag::register(sig, stop.clone()).context("installing signal handlers")?;
     }
     let mut vec = VecEnv::new(a.cfg, a.envs, a.threads, AutoresetMode::NextStep)?;
-    let mut policy = PolicyBatch::new(&a.policy, vec.env(0).config(), a.envs, a.seed)?;
+    let mut policy = a.policy.batch(vec.env(0).config(), a.envs, a.seed)?;
     let writer = WriterOptions::new()
         .compression(a.compression)
         .shard_max_bytes(a.shard_bytes)

@@ -248,12 +248,46 @@ impl PolicyBatch {
     }
 }
 
-/// The env config to run `spec` with: `config` if given, else a learned policy's own (the
-/// config it was trained with), else the defaults.
-pub fn env_config_for(spec: &PolicySpec, config: Option<EnvConfig>) -> Result<EnvConfig> {
-    match (config, spec.file()) {
-        (Some(cfg), _) => Ok(cfg),
-        (None, Some(path)) => Ok(OnnxModel::load(path)?.env_config().clone()),
-        (None, None) => Ok(EnvConfig::default()),
+/// A spec with its policy file read (once), for commands that need the file's env config
+/// before they make their envs.
+#[derive(Clone, Debug)]
+pub struct LoadedSpec {
+    spec: PolicySpec,
+    model: Option<OnnxModel>,
+}
+
+impl LoadedSpec {
+    /// Reads a learned policy's file (the other specs need nothing).
+    pub fn load(spec: PolicySpec) -> Result<Self> {
+        let model = spec.file().map(OnnxModel::load).transpose()?;
+        Ok(Self { spec, model })
+    }
+
+    /// The env config to run with: `config` if given, else a learned policy's own (the
+    /// config it was trained with), else the defaults.
+    pub fn env_config(&self, config: Option<EnvConfig>) -> EnvConfig {
+        match (config, &self.model) {
+            (Some(cfg), _) => cfg,
+            (None, Some(model)) => model.env_config().clone(),
+            (None, None) => EnvConfig::default(),
+        }
+    }
+
+    /// The learned policy's file, if it is one.
+    pub fn model(&self) -> Option<&OnnxModel> {
+        self.model.as_ref()
+    }
+
+    /// The policy for `num_envs` envs made with `cfg` (see [`PolicyBatch::new`]).
+    pub fn batch(
+        &self,
+        cfg: &EnvConfig,
+        num_envs: usize,
+        default_seed: u64,
+    ) -> Result<PolicyBatch> {
+        match &self.model {
+            Some(model) => PolicyBatch::learned(model, cfg, num_envs),
+            None => PolicyBatch::new(&self.spec, cfg, num_envs, default_seed),
+        }
     }
 }

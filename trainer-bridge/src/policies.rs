@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use tripod_env::NUM_JOINTS;
-use tripod_policies::{env_config_for, OnnxModel, PolicyBatch, PolicyContract, PolicySpec};
+use tripod_policies::{LoadedSpec, PolicyBatch, PolicyContract, PolicySpec};
 
 use crate::config::parse;
 use crate::error::{guard, policy_to_py};
@@ -44,24 +44,19 @@ impl NativePolicy {
             let cfg = config_toml.map(|t| parse(py, t)).transpose()?;
             let (inner, cfg, metadata) = py
                 .detach(|| -> tripod_policies::Result<_> {
-                    match spec.file() {
-                        Some(path) => {
-                            let model = OnnxModel::load(path)?;
-                            let cfg = cfg.unwrap_or_else(|| model.env_config().clone());
-                            let batch = PolicyBatch::learned(&model, &cfg, num_envs)?;
-                            let mut meta: Vec<_> = model
-                                .metadata()
-                                .iter()
-                                .map(|(k, v)| (k.clone(), v.clone()))
-                                .collect();
-                            meta.sort();
-                            Ok((batch, cfg, Some(meta)))
-                        }
-                        None => {
-                            let cfg = env_config_for(&spec, cfg)?;
-                            Ok((PolicyBatch::new(&spec, &cfg, num_envs, seed)?, cfg, None))
-                        }
-                    }
+                    let loaded = LoadedSpec::load(spec)?;
+                    let cfg = loaded.env_config(cfg);
+                    let batch = loaded.batch(&cfg, num_envs, seed)?;
+                    let metadata = loaded.model().map(|m| {
+                        let mut meta: Vec<_> = m
+                            .metadata()
+                            .iter()
+                            .map(|(k, v)| (k.clone(), v.clone()))
+                            .collect();
+                        meta.sort();
+                        meta
+                    });
+                    Ok((batch, cfg, metadata))
                 })
                 .map_err(|e| policy_to_py(py, e))?;
             Ok(Self {
