@@ -147,7 +147,7 @@ def test_bad_files_are_typed_errors(tmp_path: Path) -> None:
     for name, needle in [("truncated", "not a valid ONNX"), ("garbage", "not a valid ONNX"),
                          ("empty", ""), ("no-metadata", "format_version"),
                          ("renamed", "inputs"), ("v2", "version 2")]:
-        with pytest.raises(PolicyFileError, match=needle) as e:
+        with pytest.raises(PolicyFileError, match=needle or None) as e:
             policies.load(tmp_path / f"{name}.onnx")
         assert e.value.path == str(tmp_path / f"{name}.onnx")
     with pytest.raises(PolicySpecError, match="run folder"):
@@ -196,10 +196,18 @@ def test_rust_rollout_gives_the_returns_of_evaluate(runs: dict[str, Path], tmp_p
                         "--episodes", "4", "--seed", "4242", "--out", str(tmp_path / "ro"),
                         "--quiet", "--heavy-envs", ""], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    rust = sorted(e.episode_return for e in load_episodes(tmp_path / "ro"))[:4]
-    python = sorted(e.episode_return for e in load_episodes(tmp_path / "eval.mcap"))[:4]
-    np.testing.assert_allclose(rust, python, rtol=1e-9)
-    assert stats["mean_return"] == pytest.approx(np.mean(python), rel=1e-6)
+    def first_two_per_env(path: Path) -> list[tuple[int, int, float]]:
+        eps = sorted(load_episodes(path), key=lambda e: (e.env_index, e.episode_id))
+        per_env: dict[int, list[tuple[int, int, float]]] = {}
+        for e in eps:
+            per_env.setdefault(e.env_index, []).append((e.env_index, len(e), e.episode_return))
+        return [row for rows in per_env.values() for row in rows[:2]]
+
+    rust, python = first_two_per_env(tmp_path / "ro"), first_two_per_env(tmp_path / "eval.mcap")
+    assert len(rust) == len(python) == 4
+    assert [r[:2] for r in rust] == [p[:2] for p in python]
+    np.testing.assert_allclose([r[2] for r in rust], [p[2] for p in python], rtol=1e-9)
+    assert stats["episodes"] == 4
 
 
 def test_every_spec_drives_a_vector_env() -> None:
@@ -216,5 +224,5 @@ def test_every_spec_drives_a_vector_env() -> None:
     assert np.all(policies.load("zero", env=venv, num_envs=3).act(obs) == 0)
     with pytest.raises(PolicySpecError, match="kick-and-swing"):
         policies.load("moonwalk")
-    single = policies.load("random:1").act(np.zeros(42, np.float32))
+    single = policies.load("random:1", env=venv).act(obs[0])
     assert single.shape == (9,)
