@@ -226,3 +226,21 @@ def test_every_spec_drives_a_vector_env() -> None:
         policies.load("moonwalk")
     single = policies.load("random:1", env=venv).act(obs[0])
     assert single.shape == (9,)
+
+
+def test_task_and_policy_lists_derive_from_the_rust_registries() -> None:
+    import gymnasium as gym
+
+    import tripod_gym
+    from tripod_gym import _native, envs, gaits, vector
+    from tripod_gym.config import TASKS
+
+    assert TASKS == _native.task_names() == ["stand", "walk", "lift-leg"]
+    assert sorted(tripod_gym.ENV_IDS.values()) == sorted(TASKS)
+    for env_id, task in tripod_gym.ENV_IDS.items():
+        spec = gym.spec(env_id)
+        cls = getattr(envs, str(spec.entry_point).split(":")[1])
+        assert cls.__name__.lower().startswith(task.replace("-", ""))
+        assert callable(getattr(vector, str(spec.vector_entry_point).split(":")[1]))
+    assert policies.NAMES == _native.policy_names()
+    assert set(gaits.GAITS) <= set(policies.NAMES)

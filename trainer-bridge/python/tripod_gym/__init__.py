@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from . import _native
-from .config import build_config, default_config, field_names
+from .config import TASKS, build_config, default_config, field_names
 from .envs import LiftLegEnv, StandEnv, TripodEnv, WalkEnv
 from . import errors as _errors
 from .errors import *  # noqa: F403 (every error class, listed in errors.__all__)
@@ -21,15 +21,18 @@ from .vector import TripodVectorEnv
 
 __version__: str = _native.__version__
 
-#: Registered ids and their task.
-ENV_IDS = {
-    "tripod_gym/Stand-v0": "stand",
-    "tripod_gym/Walk-v0": "walk",
-    "tripod_gym/LiftLeg-v0": "lift-leg",
-}
 
-_CLASSES = {"stand": "StandEnv", "walk": "WalkEnv", "lift-leg": "LiftLegEnv"}
-_VECTOR = {"stand": "make_stand", "walk": "make_walk", "lift-leg": "make_lift_leg"}
+
+def _camel(task: str) -> str:
+    return "".join(part.capitalize() for part in task.split("-"))
+
+
+#: Registered ids and their task, derived from the Rust task list (``lift-leg`` is
+#: ``tripod_gym/LiftLeg-v0``, made by ``LiftLegEnv`` and ``make_lift_leg``).
+ENV_IDS = {f"tripod_gym/{_camel(task)}-v0": task for task in TASKS}
+
+_CLASSES = {task: f"{_camel(task)}Env" for task in TASKS}
+_VECTOR = {task: "make_" + task.replace("-", "_") for task in TASKS}
 
 
 def default_config_toml() -> str:
