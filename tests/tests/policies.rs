@@ -83,7 +83,7 @@ fn corrupt_truncated_empty_and_missing_files_are_typed_errors() {
         (
             "garbage.onnx",
             (0..4096u32)
-                .map(|i| (i * 2654435761u32 >> 24) as u8)
+                .map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
                 .collect(),
         ),
         ("text.onnx", b"not a model".to_vec()),

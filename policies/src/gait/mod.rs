@@ -325,7 +325,7 @@ impl ScriptedGait {
         self.phase = Phase::Shift;
         self.phase_secs = 0.0;
         self.roll_rad = 0.0;
-        if self.order_index % NUM_LEGS == 0 {
+        if self.order_index.is_multiple_of(NUM_LEGS) {
             // A new cycle: its goal is the last one's moved by this cycle's step.
             self.cycle_goal = self.cycle_goal.then(self.cycle_step(obs));
         }

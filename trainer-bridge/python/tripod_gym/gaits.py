@@ -1,4 +1,4 @@
-"""Scripted gaits (``tripod_env::gait``): the thesis's motions as controllers that stand in
+"""Scripted gaits (``tripod_policies::gait``): the thesis's motions as controllers that stand in
 for a policy, the baseline a learned gait has to beat.
 
 Both move one leg at a time (a, b, c, then a, c, b), plan every foot target by closed-form
@@ -6,7 +6,7 @@ inverse kinematics, and run open loop in position mode; with ``follow_command`` 
 default) they read the walk task's velocity command from the observation at each cycle's
 start and step to track it, up to ``max_step_length_m`` (0.08 m) and ``max_turn_step_rad``
 (0.3 rad) per cycle. Every swing is classified as one of the thesis's repositioning types
-A-D (fig. 3.10; see ``tripod_env::gait``): straight ahead is A, C, B; backwards D, B, C;
+A-D (fig. 3.10; see ``tripod_policies::gait``): straight ahead is A, C, B; backwards D, B, C;
 turning left B, B, B.
 
 :class:`ShiftAndLift` moves the platform half way towards the two stance legs' support line,

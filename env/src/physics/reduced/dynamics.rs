@@ -232,7 +232,7 @@ fn rotate_diagonal(r: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
 /// Parent body of link `link` (> 0).
 #[inline]
 pub fn parent_of(link: usize) -> usize {
-    if (link - 1) % JOINTS_PER_LEG == 0 {
+    if (link - 1).is_multiple_of(JOINTS_PER_LEG) {
         0
     } else {
         link - 1
