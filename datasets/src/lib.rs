@@ -45,7 +45,9 @@ pub mod schema;
 pub mod writer;
 
 pub use error::{Error, Result};
-pub use reader::{read_recording, recording_files, Episode, Recording};
+pub use reader::{
+    read_metadata, read_recording, recording_files, Episode, EpisodeReader, Recording,
+};
 pub use recorder::{EnvRecorder, RecordSource, Recorder, RecorderOptions};
 pub use recover::{recover, RecoverReport};
 pub use replay::{replay_episode, Mismatch, ReplayReport};

@@ -133,6 +133,26 @@ pub fn read_info(path: &Path, bytes: &[u8]) -> Result<(RecordingInfo, String)> {
     Ok((info, config))
 }
 
+/// Every metadata record of one file: record name -> entries (the file's summary must be
+/// there; the error says to run `tripod recover` where it is not).
+pub fn read_metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    let summary = mcap::Summary::read(&bytes)
+        .map_err(|e| Error::mcap(path, e))?
+        .ok_or_else(|| {
+            Error::format(
+                path,
+                "the file has no summary (was the writer killed? `tripod recover` rebuilds it)",
+            )
+        })?;
+    let mut out = BTreeMap::new();
+    for idx in &summary.metadata_indexes {
+        let m = mcap::read::metadata(&bytes, idx).map_err(|e| Error::mcap(path, e))?;
+        out.insert(m.name, m.metadata);
+    }
+    Ok(out)
+}
+
 #[derive(Default)]
 struct Partial {
     start: Option<EpisodeStart>,
@@ -150,29 +170,85 @@ struct Partial {
 /// order; episodes may span shards). Checks the format version, the schemas, the chunk CRCs
 /// and every array's size.
 pub fn read_recording(path: impl AsRef<Path>) -> Result<Recording> {
-    let files = recording_files(path)?;
-    let mut first: Option<(RecordingInfo, String)> = None;
-    let mut partial: HashMap<u64, Partial> = HashMap::new();
+    let mut reader = EpisodeReader::new();
     let mut episodes = Vec::new();
-    let mut counts = BTreeMap::new();
-    for file in &files {
+    for file in recording_files(path)? {
+        episodes.extend(reader.read_file(&file)?);
+    }
+    let (info, config_toml) = reader.first.expect("at least one file was read");
+    Ok(Recording {
+        info,
+        config_toml,
+        episodes,
+        incomplete_episodes: reader.partial.len(),
+        message_counts: reader.counts,
+    })
+}
+
+/// Reads a recording file by file (shards in order), keeping the episodes that span files:
+/// memory holds one file and the episodes still running. The Python reader
+/// (`tripod_gym.datasets.load_episodes`) is this.
+#[derive(Default)]
+pub struct EpisodeReader {
+    first: Option<(RecordingInfo, String)>,
+    partial: HashMap<u64, Partial>,
+    counts: BTreeMap<String, u64>,
+}
+
+impl EpisodeReader {
+    /// A reader that has read nothing.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The first file's description and config (None before a file was read).
+    pub fn info(&self) -> Option<&(RecordingInfo, String)> {
+        self.first.as_ref()
+    }
+
+    /// Episodes begun and not ended in the files read so far.
+    pub fn incomplete_episodes(&self) -> usize {
+        self.partial.len()
+    }
+
+    /// Reads the next file; returns the episodes that ended in it, in the order they ended.
+    /// A file whose env count or observation size differs from the first file's is an error.
+    pub fn read_file(&mut self, file: &Path) -> Result<Vec<Episode>> {
+        let file = &file.to_path_buf();
         let bytes = std::fs::read(file).map_err(|e| Error::io(file, "reading", e))?;
         let (info, config) = read_info(file, &bytes)?;
-        let info = match &first {
-            None => {
-                first = Some((info.clone(), config));
-                info
-            }
+        match &self.first {
+            None => self.first = Some((info.clone(), config)),
             Some((i0, _)) => {
-                if i0.num_envs != info.num_envs || i0.observation_dim != info.observation_dim {
+                let shape = |i: &RecordingInfo| {
+                    (
+                        i.num_envs,
+                        i.observation_dim,
+                        i.action_dim,
+                        i.reward_terms.clone(),
+                        i.info_fields.clone(),
+                    )
+                };
+                if shape(i0) != shape(&info) {
                     return Err(Error::format(
                         file,
-                        "shard's env count or observation size differs from the first shard's",
+                        format!(
+                            "{} envs, observation size {}, reward terms [{}], where the first \
+                             file has {}, {}, [{}]: not shards of one recording",
+                            info.num_envs,
+                            info.observation_dim,
+                            info.reward_terms.join(", "),
+                            i0.num_envs,
+                            i0.observation_dim,
+                            i0.reward_terms.join(", ")
+                        ),
                     ));
                 }
-                info
             }
-        };
+        }
+        let partial = &mut self.partial;
+        let counts = &mut self.counts;
+        let mut episodes = Vec::new();
         let (n, d, a) = (info.num_envs, info.observation_dim, info.action_dim);
         let (k, ni) = (info.reward_terms.len(), info.info_fields.len());
         let stream = mcap::MessageStream::new_with_options(
@@ -321,13 +397,6 @@ pub fn read_recording(path: impl AsRef<Path>) -> Result<Recording> {
                 _ => {}
             }
         }
+        Ok(episodes)
     }
-    let (info, config_toml) = first.expect("at least one file was read");
-    Ok(Recording {
-        info,
-        config_toml,
-        episodes,
-        incomplete_episodes: partial.len(),
-        message_counts: counts,
-    })
 }

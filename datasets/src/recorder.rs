@@ -322,7 +322,7 @@ impl Recorder {
         let info = crate::RecordingInfo {
             format_version: schema::FORMAT_VERSION,
             tripod_gym_version: env!("CARGO_PKG_VERSION").to_string(),
-            task: task_name(cfg.task.kind).to_string(),
+            task: cfg.task.kind.name().to_string(),
             num_envs: n,
             observation_dim: vec.observation_dim(),
             action_dim: NUM_JOINTS,
@@ -659,15 +659,6 @@ impl Recorder {
     /// the dataset).
     pub fn finish(self) -> Result<WriteSummary> {
         self.writer.finish()
-    }
-}
-
-/// The task's name as configs spell it.
-pub fn task_name(kind: tripod_env::TaskKind) -> &'static str {
-    match kind {
-        tripod_env::TaskKind::Stand => "stand",
-        tripod_env::TaskKind::Walk => "walk",
-        tripod_env::TaskKind::LiftLeg => "lift-leg",
     }
 }
 

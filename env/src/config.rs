@@ -18,143 +18,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::motor::{MotorConfig, MotorPreset};
+use crate::physics::{ContactConfig, PhysicsParams, SimConfig};
 use crate::randomization::RandomizationConfig;
-use crate::robot::{MassPreset, RobotConfig};
+use crate::robot::{MassPreset, RobotConfig, RobotModel};
 use crate::sensors::SensorConfig;
 use crate::task::TaskConfig;
-use crate::validate;
-
-/// Which physics engine steps the world.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Backend {
-    /// rapier3d with impulse joints.
-    Rapier,
-    /// The reduced-coordinate (generalised-coordinate) model of eq. 2.15 with impulsive
-    /// contact, see [`crate::physics::reduced`] (default: it matches the thesis's statics,
-    /// impact law and Coulomb friction where rapier is off by 2-15%, at ~15x the speed).
-    #[default]
-    Reduced,
-}
-
-/// Time stepping and solver settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimConfig {
-    /// Physics engine (default: reduced).
-    pub backend: Backend,
-    /// Physics step, s (default: 0.002).
-    pub physics_dt_secs: f64,
-    /// Physics steps per control step; control rate = 1 / (dt * decimation) (default: 10,
-    /// i.e. 50 Hz control).
-    pub control_decimation: usize,
-    /// Solver iterations (rapier substeps) per physics step; rapier only, the reduced
-    /// backend solves its contacts exactly (default: 6).
-    pub solver_iterations: usize,
-    /// Projected Gauss-Seidel sweeps per rapier substep (rapier's
-    /// `num_internal_pgs_iterations`); rapier only (default: 1). The standing robot is a
-    /// closed loop (three legs through the ground) on which one sweep per substep leaves
-    /// the joint impulses unconverged: measured frictionless on the nominal pose, legs B and
-    /// C's hip-pitch motors hold 2.3% more than statics at 120 substeps x 1 sweep, within
-    /// 0.2% at 60 x 8. Raise it where static torques matter more than speed.
-    pub solver_pgs_iterations: usize,
-    /// Position-stabilisation sweeps per rapier substep (rapier's
-    /// `num_internal_stabilization_iterations`); rapier only (default: 1).
-    pub solver_stabilization_iterations: usize,
-    /// Smallest principal moment of inertia any link is simulated with, kg m^2 (default:
-    /// 5e-4). The prototype's hip link (0.1 kg, 4 x 2 x 2 cm) has 1.7e-5 kg m^2 about its
-    /// long axes; coupled by impulse joints to a 3 kg platform and driven by N m torques, it
-    /// wobbled inside its joint (0.7 rad/s of spurious joint velocity at 8 iterations). The
-    /// floor removes that; it adds ~1.5e-3 kg m^2 (3%) to the platform's own roll inertia
-    /// and < 0.5% to the whole robot's about a support line. The reduced backend does not
-    /// need it but applies it too, so both backends simulate the same bodies. 0 disables it.
-    pub min_link_inertia_kg_m2: f64,
-    /// Gravitational acceleration, along -z, m/s^2 (default: 9.81).
-    pub gravity_m_per_s2: f64,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        Self {
-            backend: Backend::default(),
-            physics_dt_secs: 0.002,
-            control_decimation: 10,
-            solver_iterations: 6,
-            solver_pgs_iterations: 1,
-            solver_stabilization_iterations: 1,
-            min_link_inertia_kg_m2: 5e-4,
-            gravity_m_per_s2: 9.81,
-        }
-    }
-}
-
-impl SimConfig {
-    /// Control period, s.
-    pub fn control_dt_secs(&self) -> f64 {
-        self.physics_dt_secs * self.control_decimation as f64
-    }
-
-    fn validate(&self, prefix: &str) -> Result<()> {
-        validate::in_range(prefix, "physics_dt_secs", self.physics_dt_secs, 1e-5, 0.02)?;
-        validate::at_least_usize(prefix, "control_decimation", self.control_decimation, 1)?;
-        validate::at_least_usize(prefix, "solver_iterations", self.solver_iterations, 1)?;
-        validate::at_least_usize(
-            prefix,
-            "solver_pgs_iterations",
-            self.solver_pgs_iterations,
-            1,
-        )?;
-        validate::at_least_usize(
-            prefix,
-            "solver_stabilization_iterations",
-            self.solver_stabilization_iterations,
-            1,
-        )?;
-        validate::non_negative(prefix, "gravity_m_per_s2", self.gravity_m_per_s2)?;
-        validate::in_range(
-            prefix,
-            "min_link_inertia_kg_m2",
-            self.min_link_inertia_kg_m2,
-            0.0,
-            0.1,
-        )?;
-        Ok(())
-    }
-}
-
-/// The foot-ground impact and friction model (thesis section 2.5).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ContactConfig {
-    /// Coulomb friction coefficient between feet (and any other link) and the ground
-    /// (default: 1.0).
-    pub friction_coefficient: f64,
-    /// Coefficient of restitution e of eq. 2.16, v+ = -e v-: 0 perfectly inelastic, 1 elastic
-    /// (default: 0).
-    pub restitution: f64,
-}
-
-impl Default for ContactConfig {
-    fn default() -> Self {
-        Self {
-            friction_coefficient: 1.0,
-            restitution: 0.0,
-        }
-    }
-}
-
-impl ContactConfig {
-    fn validate(&self, prefix: &str) -> Result<()> {
-        validate::in_range(
-            prefix,
-            "friction_coefficient",
-            self.friction_coefficient,
-            0.0,
-            10.0,
-        )?;
-        validate::in_range(prefix, "restitution", self.restitution, 0.0, 1.0)
-    }
-}
 
 /// What to do with actions outside `[-1, 1]`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -219,6 +87,16 @@ impl EnvConfig {
         Self::parse(&text, Some(path))
     }
 
+    /// The physics engine's parameters for this config's world.
+    pub fn physics_params(&self) -> PhysicsParams {
+        PhysicsParams {
+            model: RobotModel::new(&self.robot),
+            contact: self.contact.clone(),
+            sim: self.sim.clone(),
+            joint_armature_kg_m2: self.motor.reflected_inertia_kg_m2(),
+        }
+    }
+
     /// The full configuration as TOML (every field, no presets).
     pub fn to_toml_string(&self) -> String {
         toml::to_string(self).expect("every config field is representable in TOML")
@@ -232,6 +110,7 @@ impl EnvConfig {
         let mut user: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| parse_err(e.to_string()))?;
+        migrate_legacy_keys(&mut user);
         let mut base = EnvConfig::default();
         if let Some(robot) = user.get_mut("robot").and_then(toml::Value::as_table_mut) {
             if let Some(p) = robot.remove("mass_preset") {
@@ -263,6 +142,31 @@ impl EnvConfig {
     }
 }
 
+/// Rapier's solver knobs moved from `[sim]` into `[sim.rapier]`; files and policies written
+/// before keep reading.
+fn migrate_legacy_keys(user: &mut toml::Table) {
+    let Some(sim) = user.get_mut("sim").and_then(toml::Value::as_table_mut) else {
+        return;
+    };
+    for (old, new) in [
+        ("solver_iterations", "substeps"),
+        ("solver_pgs_iterations", "pgs_iterations"),
+        (
+            "solver_stabilization_iterations",
+            "stabilization_iterations",
+        ),
+    ] {
+        if let Some(v) = sim.remove(old) {
+            let rapier = sim
+                .entry("rapier")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let Some(t) = rapier.as_table_mut() {
+                t.entry(new).or_insert(v);
+            }
+        }
+    }
+}
+
 /// Recursively overlays `over` onto `base`: tables merge key by key, anything else replaces.
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
@@ -285,6 +189,16 @@ mod tests {
         cfg.validate().unwrap();
         let back = EnvConfig::from_toml_str(&cfg.to_toml_string()).unwrap();
         assert_eq!(cfg, back);
+    }
+
+    #[test]
+    fn rapier_knobs_written_under_sim_still_read() {
+        let cfg =
+            EnvConfig::from_toml_str("[sim]\nsolver_iterations = 9\nsolver_pgs_iterations = 3\n")
+                .unwrap();
+        assert_eq!(cfg.sim.rapier.substeps, 9);
+        assert_eq!(cfg.sim.rapier.pgs_iterations, 3);
+        assert_eq!(cfg.sim.rapier.stabilization_iterations, 1);
     }
 
     #[test]
@@ -321,6 +235,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("motor.preset"), "{e}");
+        let e = EnvConfig::from_toml_str("[sim.rapier]\npgs_iterations = 0\n").unwrap_err();
+        assert!(
+            matches!(&e, Error::InvalidConfig { field, .. } if field == "sim.rapier.pgs_iterations"),
+            "{e}"
+        );
         let e = EnvConfig::from_toml_str("[sim\n").unwrap_err();
         assert!(matches!(e, Error::ConfigParse { .. }));
     }

@@ -12,13 +12,11 @@ use crate::config::{ActionBounds, EnvConfig};
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, Motor, MotorCommand};
 use crate::observation::{build_observation, ObservationLayout};
-use crate::physics::{
-    self, InitialState, JointDrive, PhysicsBackend, PhysicsParams, RobotState, StateDetail,
-};
-use crate::randomization::{sample_episode, EpisodeParams};
+use crate::physics::{self, InitialState, JointDrive, PhysicsBackend, RobotState, StateDetail};
+use crate::randomization::Perturbation;
 use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS, NUM_LEGS};
 use crate::sensors::{read_sensors, SensorReadings};
-use crate::task::{compute_reward, heading_frame_velocity, RewardInputs, TaskState};
+use crate::task::{heading_frame_velocity, RewardInputs, RewardTerms, TaskState};
 
 /// Names and units of the per-step diagnostics in [`TripodEnv::info`] (privileged ground
 /// truth for logging and evaluation, never part of the observation).
@@ -92,6 +90,57 @@ pub fn checked_action(
     Ok(out)
 }
 
+/// The physical parameters of one episode: the config with the episode's [`Perturbation`]
+/// applied (the config itself when randomisation is off).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeParams {
+    /// The config with masses, friction and restitution as sampled.
+    pub config: EnvConfig,
+    /// Motor torque factor.
+    pub motor_strength_scale: f64,
+    /// Actuation latency, physics steps.
+    pub latency_steps: usize,
+    /// Sensor noise factor.
+    pub sensor_noise_scale: f64,
+}
+
+impl EpisodeParams {
+    /// `base` perturbed by `perturbation`.
+    pub fn new(base: &EnvConfig, perturbation: Option<Perturbation>) -> Self {
+        let mut config = base.clone();
+        let Some(p) = perturbation else {
+            return Self {
+                latency_steps: base.motor.latency_steps,
+                config,
+                motor_strength_scale: 1.0,
+                sensor_noise_scale: 1.0,
+            };
+        };
+        let robot = &mut config.robot;
+        for (link, scale) in [
+            &mut robot.platform,
+            &mut robot.hip,
+            &mut robot.thigh,
+            &mut robot.shank,
+        ]
+        .into_iter()
+        .zip(p.link_mass_scale)
+        {
+            *link = link.scaled(scale);
+        }
+        robot.platform.com_in_link_m[0] += p.platform_com_offset_m[0];
+        robot.platform.com_in_link_m[1] += p.platform_com_offset_m[1];
+        config.contact.friction_coefficient = p.friction_coefficient;
+        config.contact.restitution = p.restitution;
+        Self {
+            config,
+            motor_strength_scale: p.motor_strength_scale,
+            latency_steps: p.latency_steps,
+            sensor_noise_scale: p.sensor_noise_scale,
+        }
+    }
+}
+
 /// A single tripod environment. See the crate docs for the task, observation and reward.
 pub struct TripodEnv {
     base_cfg: EnvConfig,
@@ -112,7 +161,6 @@ pub struct TripodEnv {
     target_height_m: f64,
     obs: Vec<f32>,
     info: [f64; INFO_DIM],
-    leg_contact_enabled: [bool; NUM_LEGS],
     episode_rng: RngState,
     joint_effort_nm: [f64; NUM_JOINTS],
 }
@@ -153,7 +201,7 @@ impl TripodEnv {
         cfg.validate()?;
         let layout = ObservationLayout::for_task(cfg.task.kind);
         let model = RobotModel::new(&cfg.robot);
-        let episode = sample_episode(&cfg, &mut ChaCha8Rng::seed_from_u64(0));
+        let episode = EpisodeParams::new(&cfg, None);
         Ok(Self {
             num_reward_terms: cfg.task.kind.reward_terms().len(),
             obs: vec![0.0; layout.dim],
@@ -173,7 +221,6 @@ impl TripodEnv {
             episode_running: false,
             next_push_secs: f64::INFINITY,
             info: [0.0; INFO_DIM],
-            leg_contact_enabled: [true; NUM_LEGS],
             episode_rng: RngState::default(),
             joint_effort_nm: [0.0; NUM_JOINTS],
         })
@@ -197,12 +244,6 @@ impl TripodEnv {
     /// Reward term names, in summation order.
     pub fn reward_terms(&self) -> &'static [&'static str] {
         self.base_cfg.task.kind.reward_terms()
-    }
-
-    /// Switches each leg's contacts (with the ground and other links) on or off from the next
-    /// reset on (validation: the thesis's two-leg stance without a controller).
-    pub fn set_leg_contact_enabled(&mut self, enabled: [bool; NUM_LEGS]) {
-        self.leg_contact_enabled = enabled;
     }
 
     /// Starts an episode. With a seed, the env's generator restarts from it; without, it
@@ -243,11 +284,12 @@ impl TripodEnv {
 
     fn reset_from_rng(&mut self, obs_out: &mut [f32]) -> Result<()> {
         self.episode_rng = RngState::of(&self.rng);
-        self.episode = sample_episode(&self.base_cfg, &mut self.rng);
+        let perturbation = self.base_cfg.randomization.sample(&mut self.rng);
+        self.episode = EpisodeParams::new(&self.base_cfg, perturbation);
         let cfg = &self.episode.config;
         self.model = RobotModel::new(&cfg.robot);
         self.motor = Motor::new(&cfg.motor, self.episode.motor_strength_scale);
-        self.task = TaskState::sample(&cfg.task, &mut self.rng);
+        self.task = cfg.task.kind.task().sample(&cfg.task, &mut self.rng);
         self.target_height_m = cfg.task.resolved_target_height_m(&self.model);
 
         let nominal = cfg.robot.nominal_pose_rad;
@@ -286,10 +328,7 @@ impl TripodEnv {
     /// command already sampled (used by [`TripodEnv::reset`] and by validation tests).
     pub fn reset_to(&mut self, init: &InitialState) -> Result<()> {
         let cfg = &self.episode.config;
-        let params = PhysicsParams {
-            leg_contact_enabled: self.leg_contact_enabled,
-            ..PhysicsParams::from_config(cfg)
-        };
+        let params = cfg.physics_params();
         let built = catch_unwind(AssertUnwindSafe(|| physics::build(&params, init)));
         let mut backend = built.map_err(|_| {
             Error::invalid(
@@ -490,9 +529,12 @@ impl TripodEnv {
             self.physics = Some(physics);
             self.observe(&state);
             let cfg = &self.episode.config;
-            let terminated = state.tilt_rad() > cfg.task.max_tilt_rad || state.body_ground_contact;
+            let task = cfg.task.kind.task();
+            let terminated = task.terminated(&cfg.task, &state);
             let truncated = !terminated && self.elapsed_steps >= cfg.task.max_episode_steps;
             let inputs = RewardInputs {
+                cfg: &cfg.task,
+                task: &self.task,
                 state: &state,
                 action,
                 prev_action: &prev_action,
@@ -502,7 +544,11 @@ impl TripodEnv {
                 target_height_m: self.target_height_m,
                 foot_radius_m: cfg.robot.foot_radius_m,
             };
-            let reward = compute_reward(&cfg.task, &self.task, &inputs, reward_terms_out);
+            let mut terms = RewardTerms::new();
+            task.reward(&inputs, &mut terms);
+            debug_assert_eq!(terms.names(), cfg.task.kind.reward_terms());
+            reward_terms_out.copy_from_slice(terms.values());
+            let reward = terms.total();
             self.update_info(&state, energy_j / (dt * decimation as f64));
             self.episode_running = !(terminated || truncated);
             StepOutcome {

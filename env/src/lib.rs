@@ -46,10 +46,11 @@ pub mod validate;
 pub mod vec_env;
 
 pub use action::ActionMap;
-pub use config::{ActionBounds, Backend, ContactConfig, EnvConfig, SimConfig};
+pub use config::{ActionBounds, EnvConfig};
 pub use env::{RngState, StepOutcome, TripodEnv, INFO_FIELDS};
 pub use error::{Error, Result};
 pub use motor::{ControlMode, MotorConfig, MotorPreset};
+pub use physics::{Backend, ContactConfig, RapierConfig, SimConfig};
 pub use randomization::RandomizationConfig;
 pub use robot::{MassPreset, RobotConfig, RobotModel, JOINT_NAMES, NUM_JOINTS};
 pub use sensors::SensorConfig;

@@ -96,5 +96,5 @@ pub fn build_observation(
         .iter()
         .for_each(|c| put(if *c { 1.0 } else { 0.0 }));
     last_action.iter().for_each(|a| put(*a as f64));
-    task.write_observation(kind, &mut out[i..]);
+    kind.task().write_observation(task, &mut out[i..]);
 }

@@ -1,10 +1,9 @@
-//! Domain randomisation: per-episode physical parameters sampled at reset from the env's
-//! seeded generator (off by default).
+//! Domain randomisation: a per-episode [`Perturbation`] sampled at reset from the env's
+//! seeded generator (off by default); the env applies it to its config.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::EnvConfig;
 use crate::error::{Error, Result};
 use crate::validate;
 
@@ -97,16 +96,22 @@ impl RandomizationConfig {
     }
 }
 
-/// The physical parameters of one episode.
+/// One episode's deviation from the configured robot and world, which the env applies.
 #[derive(Clone, Debug, PartialEq)]
-pub struct EpisodeParams {
-    /// The config with masses, friction and restitution as sampled.
-    pub config: EnvConfig,
-    /// Motor torque factor.
+pub struct Perturbation {
+    /// Factor on the mass and inertia of each link type: platform, hip, thigh, shank.
+    pub link_mass_scale: [f64; 4],
+    /// Added to the platform's centre of mass, x and y in the platform frame, m.
+    pub platform_com_offset_m: [f64; 2],
+    /// Foot-ground friction coefficient.
+    pub friction_coefficient: f64,
+    /// Coefficient of restitution.
+    pub restitution: f64,
+    /// Factor on every motor's torque.
     pub motor_strength_scale: f64,
     /// Actuation latency, physics steps.
     pub latency_steps: usize,
-    /// Sensor noise factor.
+    /// Factor on every sensor noise std.
     pub sensor_noise_scale: f64,
 }
 
@@ -118,40 +123,24 @@ fn uniform<R: Rng>(rng: &mut R, r: [f64; 2]) -> f64 {
     }
 }
 
-/// Samples an episode's parameters from `base` (returned unchanged when randomisation is off;
-/// the generator is then not advanced, so switching it on changes nothing else).
-pub fn sample_episode<R: Rng>(base: &EnvConfig, rng: &mut R) -> EpisodeParams {
-    let dr = &base.randomization;
-    if !dr.enabled {
-        return EpisodeParams {
-            config: base.clone(),
-            motor_strength_scale: 1.0,
-            latency_steps: base.motor.latency_steps,
-            sensor_noise_scale: 1.0,
-        };
-    }
-    let mut cfg = base.clone();
-    let robot = &mut cfg.robot;
-    for link in [
-        &mut robot.platform,
-        &mut robot.hip,
-        &mut robot.thigh,
-        &mut robot.shank,
-    ] {
-        *link = link.scaled(uniform(rng, dr.link_mass_scale));
-    }
-    let off = dr.platform_com_offset_m;
-    robot.platform.com_in_link_m[0] += uniform(rng, [-off, off]);
-    robot.platform.com_in_link_m[1] += uniform(rng, [-off, off]);
-    cfg.contact.friction_coefficient = uniform(rng, dr.friction_coefficient);
-    cfg.contact.restitution = uniform(rng, dr.restitution);
-    let motor_strength_scale = uniform(rng, dr.motor_strength_scale);
-    let latency_steps = rng.random_range(dr.latency_steps[0]..=dr.latency_steps[1]);
-    let sensor_noise_scale = uniform(rng, dr.sensor_noise_scale);
-    EpisodeParams {
-        config: cfg,
-        motor_strength_scale,
-        latency_steps,
-        sensor_noise_scale,
+impl RandomizationConfig {
+    /// Samples an episode's perturbation; `None` when randomisation is off (the generator is
+    /// then not advanced, so switching it on changes nothing else).
+    pub fn sample<R: Rng>(&self, rng: &mut R) -> Option<Perturbation> {
+        if !self.enabled {
+            return None;
+        }
+        let link_mass_scale = [(); 4].map(|_| uniform(rng, self.link_mass_scale));
+        let off = self.platform_com_offset_m;
+        let platform_com_offset_m = [(); 2].map(|_| uniform(rng, [-off, off]));
+        Some(Perturbation {
+            link_mass_scale,
+            platform_com_offset_m,
+            friction_coefficient: uniform(rng, self.friction_coefficient),
+            restitution: uniform(rng, self.restitution),
+            motor_strength_scale: uniform(rng, self.motor_strength_scale),
+            latency_steps: rng.random_range(self.latency_steps[0]..=self.latency_steps[1]),
+            sensor_noise_scale: uniform(rng, self.sensor_noise_scale),
+        })
     }
 }

@@ -1,7 +1,7 @@
 """Every verb runs with exactly the dependencies its docs name: the package installed into a
 clean virtualenv with only its base dependencies (numpy, gymnasium) runs the base verbs,
-names the extra a verb needs instead of a traceback, and reads datasets once the
-``datasets`` extra is added. (The ``train`` extra, torch included, is what the suite's own
+names the extra a verb needs instead of a traceback, and reads datasets with no
+extra. (The ``train`` extra, torch included, is what the suite's own
 virtualenv holds, so the other tests cover it.)"""
 
 from __future__ import annotations
@@ -69,11 +69,8 @@ def test_verbs_of_an_extra_name_it(clean: Path, tmp_path: Path, args: list[str])
     assert "pip install 'tripod-gym[train]'" in r.stderr, r.stderr
 
 
-def test_datasets_extra_reads_recordings(clean: Path, tmp_path: Path) -> None:
-    wheel = Path(clean.parents[2] / "wheel").read_text()
-    r = subprocess.run([str(clean), "-m", "pip", "install", "--quiet", f"{wheel}[datasets]"],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
+def test_base_install_reads_recordings(clean: Path, tmp_path: Path) -> None:
+    # load_episodes is the Rust reader: no extra, no MCAP or protobuf package.
     assert _run(clean, "rollout", "--policy", "zero", "--envs", "2", "--episodes", "2",
                 "--max-episode-steps", "10", "--out", str(tmp_path / "d"), cwd=tmp_path).returncode == 0
     code = ("from tripod_gym.datasets import load_episodes; "

@@ -1,5 +1,5 @@
 """Recorded rollouts: the official ``mcap`` reader (independent of our code) reads exactly
-what the env produced, Foxglove's schemas decode, the golden file pins the format, replays
+what the env produced, ``load_episodes`` (the Rust reader) equals it, Foxglove's schemas decode, the golden file pins the format, replays
 match bit for bit, Ctrl-C / SIGTERM / SIGKILL during a rollout lose nothing but the last
 chunk, and bad files give clear errors."""
 
@@ -135,53 +135,54 @@ def test_load_episodes_matches_the_env_and_the_rust_reader(tmp_path: Path) -> No
         np.testing.assert_array_equal(flat, want)
 
 
-def test_step_fast_path_equals_the_protobuf_decoder(tmp_path: Path) -> None:
-    """load_episodes reads /rl/step without the protobuf decoder when every message has the
-    same layout; it must give exactly the decoder's arrays, and hand any other message to
-    the decoder (which names what is wrong)."""
-    from tripod_gym import datasets as ds
-
+def test_load_episodes_equals_the_official_decoder(tmp_path: Path) -> None:
+    """load_episodes (the Rust reader) gives exactly the arrays the official mcap reader and
+    protobuf decoder give, every field, for every episode; the step counter passes 127, where
+    its varint grows a byte."""
     path = tmp_path / "r.mcap"
-    _record(path, n=2, steps=300)  # past step 127, where the step's varint grows a byte
+    _record(path, n=2, steps=300)
     info = read_info(path)
-    layout = ds._step_layout(info["num_envs"], info["observation_dim"], info["action_dim"],
-                             len(info["reward_terms"]), len(info["info_fields"]))
+    n, d, k, ni = (info["num_envs"], info["observation_dim"], len(info["reward_terms"]),
+                   len(info["info_fields"]))
+    rows: dict[int, list] = {}
+    starts: dict[int, object] = {}
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        raw, decoded = [], []
-        for _, _, msg, dec in reader.iter_decoded_messages(topics=["/rl/step"]):
-            raw.append(msg.data)
-            decoded.append(dec)
-    assert len({len(b) for b in raw}) > 1
-    cls = type(decoded[0])
-    fast = ds._steps_fast(raw, layout)
-    slow = ds._steps_decoded(path, raw, cls.FromString, layout)
-    assert fast is not None
-    for name in layout:
-        assert fast[name].shape == slow[name].shape, name
-        np.testing.assert_array_equal(fast[name], slow[name], err_msg=name)
-    # A short array: the fast path declines, the decoder names the field.
-    bad = cls()
-    bad.CopyFrom(decoded[5])
-    bad.observations = bad.observations[:-4]
-    broken = raw[:5] + [bad.SerializeToString()] + raw[6:]
-    assert ds._steps_fast(broken, layout) is None
-    with pytest.raises(CorruptRecordingError, match="observations holds"):
-        ds._steps_decoded(path, broken, cls.FromString, layout)
-    # Same fields in another order (valid protobuf): the fast path declines, the decoder reads it.
-    fields = ds._wire_fields(raw[7])
-    assert fields is not None
-    pieces, at = [], 0
-    for _, _, _, end in fields:
-        pieces.append(raw[7][at:end])
-        at = end
-    reordered = raw[:7] + [b"".join(reversed(pieces))] + raw[8:]
-    assert ds._steps_fast(reordered, layout) is None
-    # A head that is a bare tag (no varint value) is not a valid message: declined too.
-    tail = len(raw[0]) - ds._wire_fields(raw[0])[0][3]
-    assert ds._steps_fast(raw[:3] + [b"\x08" + raw[3][-tail:]] + raw[4:], layout) is None
-    again = ds._steps_decoded(path, reordered, cls.FromString, layout)
-    np.testing.assert_array_equal(again["observations"], slow["observations"])
+        for _, ch, _, m in reader.iter_decoded_messages(topics=["/rl/step", "/episodes/start"]):
+            if ch.topic == "/episodes/start":
+                starts[m.episode_id] = m
+                continue
+            ids = np.frombuffer(m.episode_ids, "<u8")
+            arrays = (np.frombuffer(m.observations, "<f4").reshape(n, d),
+                      np.frombuffer(m.actions, "<f4").reshape(n, 9), np.frombuffer(m.rewards, "<f4"),
+                      np.frombuffer(m.reward_terms, "<f4").reshape(n, k),
+                      np.frombuffer(m.terminated, "u1"), np.frombuffer(m.truncated, "u1"),
+                      np.frombuffer(m.infos, "<f8").reshape(n, ni))
+            for i in np.flatnonzero(np.frombuffer(m.transition, "u1")):
+                rows.setdefault(int(ids[i]), []).append([a[i] for a in arrays])
+    eps = list(load_episodes(path))
+    assert len(eps) >= 4
+    for ep in eps:
+        r = rows[ep.episode_id]
+        obs, act, rew, terms, term, trunc, infos = (np.stack(c) for c in zip(*r))
+        np.testing.assert_array_equal(ep.observations[0], np.frombuffer(starts[ep.episode_id].observation, "<f4"))
+        np.testing.assert_array_equal(ep.observations[1:], obs)
+        np.testing.assert_array_equal(ep.actions, act)
+        np.testing.assert_array_equal(ep.rewards, rew)
+        np.testing.assert_array_equal(ep.terminations, term.astype(bool))
+        np.testing.assert_array_equal(ep.truncations, trunc.astype(bool))
+        for j, name in enumerate(info["reward_terms"]):
+            np.testing.assert_array_equal(ep.infos[f"reward_{name}"][1:], terms[:, j], err_msg=name)
+        for j, name in enumerate(info["info_fields"]):
+            np.testing.assert_array_equal(ep.infos[name][1:], infos[:, j], err_msg=name)
+            assert ep.infos[name].flags["C_CONTIGUOUS"]
+
+
+def test_shards_of_different_recordings_are_refused(tmp_path: Path) -> None:
+    _record(tmp_path / "a.mcap", task="walk", n=2, steps=30)
+    _record(tmp_path / "b.mcap", task="lift-leg", n=2, steps=30)
+    with pytest.raises(CorruptRecordingError, match="not shards of one recording"):
+        list(load_episodes([tmp_path / "a.mcap", tmp_path / "b.mcap"]))
 
 
 def test_single_gymnasium_env_records_loads_and_replays(tmp_path: Path) -> None:

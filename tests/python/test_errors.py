@@ -68,8 +68,18 @@ def test_vector_bad_action_changes_no_env() -> None:
 
 def test_clip_mode_accepts_out_of_range() -> None:
     env = tripod_gym.StandEnv(action_bounds="clip")
+    ref = tripod_gym.StandEnv(action_bounds="clip")
     env.reset(seed=0)
-    env.step(np.full(9, 3.0))
+    ref.reset(seed=0)
+    big = np.array([3.0, -3.0, 0.5, 1.5, -1.5, 0.0, 9.0, -9.0, 0.25])
+    obs, reward, *_ = env.step(big)
+    # Clipped into the box: the same step as the clipped action, and the observation's
+    # last-action block holds the clipped values.
+    obs_ref, reward_ref, *_ = ref.step(np.clip(big, -1.0, 1.0))
+    np.testing.assert_array_equal(obs, obs_ref)
+    assert reward == reward_ref
+    block = next(b for b in tripod_gym._native.observation_layout("stand") if b[0] == "last_action")
+    np.testing.assert_array_equal(obs[block[1]:block[1] + block[2]], np.clip(big, -1, 1).astype(np.float32))
     with pytest.raises(errors.NonFiniteActionError):
         env.step(np.full(9, np.nan))
 
@@ -141,3 +151,20 @@ def test_physics_fault_is_an_episode_end_not_a_crash() -> None:
     for a, b in zip(with_kick, without):  # the neighbour never noticed
         np.testing.assert_array_equal(a[0], b[0])
         assert a[1:] == b[1:]
+
+
+def test_every_error_class_the_docs_name_is_exported() -> None:
+    import re
+    from pathlib import Path
+
+    import tripod_gym.errors as errors_module
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    named = set(re.findall(r"\b([A-Z][A-Za-z]*(?:Error|Needed))\b", readme)) - {"ValueError", "RuntimeError",
+                                                                              "KeyError", "OSError"}
+    defined = {n for n, v in vars(errors_module).items()
+               if isinstance(v, type) and issubclass(v, errors_module.TripodError)}
+    assert named, "the README names error classes"
+    assert named <= defined, named - defined
+    missing = {n for n in defined if not hasattr(tripod_gym, n)}
+    assert not missing, f"tripod_gym does not export {sorted(missing)}"

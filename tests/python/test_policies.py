@@ -9,6 +9,7 @@ import json
 import pickle
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -107,13 +108,23 @@ def test_golden_file_pins_the_format() -> None:
     sys.path.insert(0, str(ROOT / "scripts"))
     from golden_policy import golden_spec  # type: ignore[import-not-found]
 
-    from tripod_gym import build_config
+    from tripod_gym import _native, build_config
     from tripod_gym.export import build_onnx
 
     golden = onnx.load(str(GOLDEN / "policy-v1.onnx"))
     now = onnx.load_from_string(build_onnx(golden_spec(obs.shape[1]), build_config("walk")))
     assert now.graph.SerializeToString() == golden.graph.SerializeToString()
-    assert {p.key: p.value for p in now.metadata_props} == {p.key: p.value for p in golden.metadata_props}
+    meta_now = {p.key: p.value for p in now.metadata_props}
+    meta_golden = {p.key: p.value for p in golden.metadata_props}
+    assert meta_now.keys() == meta_golden.keys()
+    # The embedded env config is TOML written by the config of its day: it must read as the
+    # same config today (rapier's knobs moved from [sim] into [sim.rapier] since).
+    key = "tripod_gym.env_config"
+    assert {k: v for k, v in meta_now.items() if k != key} == {
+        k: v for k, v in meta_golden.items() if k != key}
+    assert "solver_iterations" in meta_golden[key]
+    assert tomllib.loads(meta_now[key]) == tomllib.loads(
+        _native.normalize_config(tomllib.loads(meta_golden[key])))
 
 
 def _rewrite(src: Path, dst: Path, edit: Any) -> Path:

@@ -85,8 +85,13 @@ def test_wrappers_and_evaluate_policy() -> None:
                 device="cpu")
     model.learn(64)
     venv.training = False
-    mean, std = evaluate_policy(model, venv, n_eval_episodes=4, warn=False)
-    assert np.isfinite(mean) and mean > 0
+    returns, lengths = evaluate_policy(model, venv, n_eval_episodes=4, warn=False,
+                                       return_episode_rewards=True)
+    # VecMonitor reports the env's own (unnormalised) returns of whole 20-step episodes: at
+    # most the alive bonus per step (every other term is a penalty), and well above the
+    # return of an episode that fell at once.
+    assert lengths == [20] * 4
+    assert all(15.0 < r <= 20.0 for r in returns), returns
 
 
 @pytest.mark.parametrize("start_method", ["fork", "forkserver"])
@@ -135,3 +140,16 @@ def test_pickling_envs() -> None:
                 tripod_gym.LiftLegEnv()):
         clone = pickle.loads(pickle.dumps(env))
         assert clone.config_toml == env.config_toml
+        # The clone is a working env that behaves as the original from the same seed.
+        n = getattr(env, "num_envs", None)
+        act = np.full((n, 9) if n else 9, 0.2, np.float32)
+        if isinstance(env, TripodVecEnv):
+            env.seed(3)
+            clone.seed(3)
+            np.testing.assert_array_equal(env.reset(), clone.reset())
+            a, b = env.step(act), clone.step(act)
+        else:
+            np.testing.assert_array_equal(env.reset(seed=3)[0], clone.reset(seed=3)[0])
+            a, b = env.step(act), clone.step(act)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

@@ -100,9 +100,9 @@ fn three_leg_stance_forces_and_holding_torques_match_statics() {
             cfg.contact.friction_coefficient = 0.0;
             // rapier only (the reduced backend solves its contacts exactly).
             (
-                cfg.sim.solver_iterations,
-                cfg.sim.solver_pgs_iterations,
-                cfg.sim.solver_stabilization_iterations,
+                cfg.sim.rapier.substeps,
+                cfg.sim.rapier.pgs_iterations,
+                cfg.sim.rapier.stabilization_iterations,
             ) = RAPIER_SOLVER;
             let mut env = TripodEnv::new(cfg.clone()).unwrap();
             let (pose, q, sim_forces, sim_torques) = settled_stance(&mut env, action, 75, 25);
@@ -208,8 +208,8 @@ fn straight_line_foot_path_is_tracked_within_5_mm() {
     let mut cfg = validation_config();
     cfg.sim.gravity_m_per_s2 = 0.0;
     cfg.task.max_episode_steps = 10_000;
+    cfg.contact.leg_collides = [false; 3];
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
-    env.set_leg_contact_enabled([false; 3]);
     let mut obs = vec![0.0; env.observation_dim()];
     let mut terms = vec![0.0; env.reward_terms().len()];
     env.reset(Some(0), &mut obs).unwrap();

@@ -96,9 +96,9 @@ fn invalid_configs_name_the_field() {
         matches!(e, Error::ConfigParse { .. }) && e.to_string().contains("max_speed"),
         "{e}"
     );
-    let e = EnvConfig::from_toml_str("[sim]\nsolver_pgs_iterations = 0\n").unwrap_err();
+    let e = EnvConfig::from_toml_str("[sim.rapier]\npgs_iterations = 0\n").unwrap_err();
     assert!(
-        matches!(&e, Error::InvalidConfig { field, .. } if field == "sim.solver_pgs_iterations"),
+        matches!(&e, Error::InvalidConfig { field, .. } if field == "sim.rapier.pgs_iterations"),
         "{e}"
     );
     let e = EnvConfig::from_toml_str("[contact]\nrestitution = 1.5\n").unwrap_err();

@@ -57,9 +57,6 @@ fn rollout_hash(backend: Backend, num_threads: usize) -> u64 {
 
 #[test]
 fn identical_for_one_and_two_threads_and_across_processes() {
-    if std::env::var_os("TRIPOD_DETERMINISM_CHILD").is_some() {
-        return;
-    }
     for backend in BACKENDS {
         let one = rollout_hash(backend, 1);
         let two = rollout_hash(backend, 2);
@@ -71,6 +68,7 @@ fn identical_for_one_and_two_threads_and_across_processes() {
             .args([
                 "--exact",
                 "determinism_child",
+                "--ignored",
                 "--nocapture",
                 "--test-threads",
                 "1",
@@ -91,13 +89,16 @@ fn identical_for_one_and_two_threads_and_across_processes() {
     }
 }
 
+/// The second process of the test above (which runs it with `--ignored`); on its own it has
+/// nothing to check, so a normal run skips it instead of passing it.
 #[test]
+#[ignore = "run by identical_for_one_and_two_threads_and_across_processes"]
 fn determinism_child() {
-    if let Some(which) = std::env::var_os("TRIPOD_DETERMINISM_CHILD") {
-        let backend = BACKENDS
-            .into_iter()
-            .find(|b| format!("{b:?}") == which.to_string_lossy())
-            .expect("a backend name");
-        println!("ROLLOUT_HASH={:016x}", rollout_hash(backend, 2));
-    }
+    let which = std::env::var_os("TRIPOD_DETERMINISM_CHILD")
+        .expect("run by the cross-process test, which sets TRIPOD_DETERMINISM_CHILD");
+    let backend = BACKENDS
+        .into_iter()
+        .find(|b| format!("{b:?}") == which.to_string_lossy())
+        .expect("a backend name");
+    println!("ROLLOUT_HASH={:016x}", rollout_hash(backend, 2));
 }

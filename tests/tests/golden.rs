@@ -110,4 +110,14 @@ fn todays_writer_writes_the_golden_format() {
         read_recording(golden()).unwrap(),
     );
     assert_eq!(a.message_counts, b.message_counts);
+    // The numbers too: the same seeds, config and actions give the golden episodes bit for
+    // bit, so a refactor that changes behaviour shows up here.
+    assert_eq!(a.episodes.len(), b.episodes.len());
+    for (ours, golden) in a.episodes.iter().zip(&b.episodes) {
+        assert!(
+            ours == golden,
+            "episode {} differs from the golden file's: the simulation's behaviour changed",
+            golden.episode_id
+        );
+    }
 }

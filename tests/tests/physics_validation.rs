@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 use tripod_env::analysis::pendulum::two_leg_stance;
-use tripod_env::physics::{PhysicsParams, RobotState};
+use tripod_env::physics::RobotState;
 use tripod_env::robot::{LINK_NAMES, NUM_LINKS};
 use tripod_env::Backend;
 use tripod_env::{MassPreset, MotorConfig, RobotConfig, TripodEnv};
@@ -127,7 +127,7 @@ fn foot_normal_forces_sum_to_the_weight_for_every_mass_preset() {
 /// model's (armature and inertia floor).
 fn rigid_body_of(env: &TripodEnv) -> (f64, Vector3<f64>, [[f64; 3]; NUM_LINKS]) {
     let cfg = env.config();
-    let params = PhysicsParams::from_config(cfg);
+    let params = cfg.physics_params();
     let model = &params.model;
     let q = nominal_joint_angles(cfg);
     // rapier carries the rotor inertia on the links; the reduced backend has it as joint
@@ -183,8 +183,8 @@ pub fn two_leg_tip_times(backend: Backend) -> (Vec<f64>, Vec<f64>) {
     // line through feet B and C.
     let mut cfg = rigid_robot_config(backend); // sampled every 2 ms physics step
     cfg.task.max_tilt_rad = 1.0;
+    cfg.contact.leg_collides = [false, true, true];
     let mut env = TripodEnv::new(cfg.clone()).unwrap();
-    env.set_leg_contact_enabled([false, true, true]);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(0), &mut obs).unwrap();
 

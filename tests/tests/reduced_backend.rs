@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use tripod_env::physics::reduced::dynamics::VecV;
 use tripod_env::physics::reduced::ReducedBackend;
-use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, PhysicsParams, StateDetail};
+use tripod_env::physics::{InitialState, JointDrive, PhysicsBackend, StateDetail};
 use tripod_env::robot::JointLimits;
 use tripod_env::{Backend, EnvConfig, RobotModel, TripodEnv, NUM_JOINTS};
 use tripod_tests::{nominal_joint_angles, rigid_robot_config, validation_config};
@@ -27,7 +27,7 @@ fn energy_is_conserved_in_free_flight() {
         hip_pitch_rad: [-1e3, 1e3],
         knee_rad: [-1e3, 1e3],
     };
-    let params = PhysicsParams::from_config(&cfg);
+    let params = cfg.physics_params();
     let q = nominal_joint_angles(&cfg);
     let init = InitialState {
         world_from_base: Isometry3::translation(0.0, 0.0, 10.0),
@@ -70,7 +70,7 @@ fn motor_loop_detail_changes_no_state_the_env_reads() {
     // whole state (leg loads' finite difference included) equals, bit for bit, that of a
     // backend that kept every field up to date, through stance, impacts and lift-off.
     let cfg = validation_config();
-    let params = PhysicsParams::from_config(&cfg);
+    let params = cfg.physics_params();
     let q = nominal_joint_angles(&cfg);
     let init = InitialState {
         world_from_base: Isometry3::translation(0.0, 0.0, 0.02),
@@ -182,7 +182,7 @@ proptest! {
         restitution in 0.0f64..=1.0,
     ) {
         let cfg = validation_config();
-        let params = PhysicsParams::from_config(&cfg);
+        let params = cfg.physics_params();
         let init = InitialState {
             world_from_base: Isometry3::identity(),
             joint_pos_rad: nominal_joint_angles(&cfg),

@@ -12,7 +12,7 @@ use tripod_env::robot::NUM_LINKS;
 use tripod_env::{RobotModel, NUM_JOINTS};
 
 use crate::config::parse;
-use crate::error::{guard, raise};
+use crate::error::{exc, guard, raise};
 
 /// A length-`N` array from a 1-d numpy array, or a `ShapeError` naming `name`.
 pub(crate) fn vec_of<const N: usize>(
@@ -22,9 +22,8 @@ pub(crate) fn vec_of<const N: usize>(
 ) -> PyResult<[f64; N]> {
     let v = a.as_array();
     if v.len() != N {
-        return Err(raise(
+        return Err(raise::<exc::ShapeError>(
             py,
-            "ShapeError",
             format!("`{name}` has shape ({},), expected ({N},)", v.len()),
             &[],
         ));
@@ -33,7 +32,7 @@ pub(crate) fn vec_of<const N: usize>(
 }
 
 fn analysis_error(py: Python<'_>, e: impl std::fmt::Display) -> PyErr {
-    raise(py, "AnalysisError", e.to_string(), &[])
+    raise::<exc::AnalysisError>(py, e.to_string(), &[])
 }
 
 /// Eq. 3.4: foot position in the leg's mount frame, m.
@@ -84,9 +83,8 @@ fn leg_inverse_kinematics<'py>(
             "down" => KneeBranch::Down,
             "up" => KneeBranch::Up,
             other => {
-                return Err(raise(
+                return Err(raise::<exc::ConfigError>(
                     py,
-                    "ConfigError",
                     format!("knee branch {other:?}: must be \"down\" or \"up\""),
                     &[],
                 ))
@@ -115,9 +113,8 @@ fn split_normal_forces<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     guard(py, || {
         if feet_xy.shape() != [3, 2] {
-            return Err(raise(
+            return Err(raise::<exc::ShapeError>(
                 py,
-                "ShapeError",
                 format!("`feet_xy` has shape {:?}, expected (3, 2)", feet_xy.shape()),
                 &[],
             ));
@@ -208,9 +205,8 @@ fn motor_feasibility<'py>(
             speed_rad_per_s.as_array(),
         );
         if tau.len() != t.len() || w.len() != t.len() {
-            return Err(raise(
+            return Err(raise::<exc::ShapeError>(
                 py,
-                "ShapeError",
                 "time, torque and speed must have the same length".into(),
                 &[],
             ));
@@ -242,9 +238,8 @@ fn pendulum_of(
     lifted_leg: usize,
 ) -> PyResult<(tripod_env::analysis::pendulum::RollingPendulum, f64)> {
     if lifted_leg > 2 {
-        return Err(raise(
+        return Err(raise::<exc::ConfigError>(
             py,
-            "ConfigError",
             format!("lifted_leg = {lifted_leg}: must be 0, 1 or 2"),
             &[],
         ));
@@ -305,9 +300,8 @@ fn two_leg_simulate<'py>(
     guard(py, || {
         let cfg = parse(py, config_toml)?;
         if !(dt_secs > 0.0 && duration_secs >= 0.0 && duration_secs / dt_secs < 1e8) {
-            return Err(raise(
+            return Err(raise::<exc::ConfigError>(
                 py,
-                "ConfigError",
                 "need dt_secs > 0 and at most 1e8 steps".into(),
                 &[],
             ));

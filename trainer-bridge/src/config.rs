@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 use tripod_env::observation::ObservationLayout;
 use tripod_env::{EnvConfig, TaskKind, INFO_FIELDS, JOINT_NAMES};
 
-use crate::error::{guard, raise, to_py};
+use crate::error::{exc, guard, raise, to_py};
 
 /// Parses a canonical or partial TOML document into a validated config.
 pub fn parse(py: Python<'_>, toml_text: &str) -> PyResult<EnvConfig> {
@@ -17,9 +17,8 @@ pub fn parse(py: Python<'_>, toml_text: &str) -> PyResult<EnvConfig> {
 fn task_kind(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
     let value = toml::Value::String(task.to_owned());
     value.try_into().map_err(|_| {
-        raise(
+        raise::<exc::ConfigError>(
             py,
-            "ConfigError",
             format!(
                 "invalid config: `task.kind` = {task:?}: must be one of {}",
                 task_names().join(", ")
@@ -48,17 +47,15 @@ fn default_config_toml() -> String {
 fn normalize_config(py: Python<'_>, overrides: &Bound<'_, PyDict>) -> PyResult<String> {
     guard(py, || {
         let table: toml::Table = pythonize::depythonize(overrides.as_any()).map_err(|e| {
-            raise(
+            raise::<exc::ConfigError>(
                 py,
-                "ConfigError",
                 format!("could not convert config overrides to TOML: {e}"),
                 &[],
             )
         })?;
         let text = toml::to_string(&table).map_err(|e| {
-            raise(
+            raise::<exc::ConfigError>(
                 py,
-                "ConfigError",
                 format!("config overrides are not representable in TOML: {e}"),
                 &[],
             )

@@ -11,12 +11,12 @@ use tripod_datasets::{
     Compression, Error, Recorder, RecorderOptions, RolloutWriter, WriteSummary, WriterOptions,
 };
 
-use crate::error::{guard, py_str, raise, to_py};
+use crate::error::{exc, guard, py_str, raise, to_py};
 
 /// Parses `zstd`, `zstd:LEVEL`, `lz4` or `none`.
 pub fn parse_compression(py: Python<'_>, name: &str) -> PyResult<Compression> {
     name.parse()
-        .map_err(|e: Error| raise(py, "ConfigError", e.to_string(), &[]))
+        .map_err(|e: Error| raise::<exc::ConfigError>(py, e.to_string(), &[]))
 }
 
 /// `(episodes, steps, messages, message_bytes, stall_secs)`.
@@ -116,43 +116,30 @@ pub fn dataset_error_to_py(py: Python<'_>, err: Error) -> PyErr {
     let s = |v: String| py_str(py, v);
     match err {
         Error::Env(e) => to_py(py, e),
-        Error::Io { path, .. } => raise(
-            py,
-            "TripodIOError",
-            msg,
-            &[("path", s(path.display().to_string()))],
-        ),
-        Error::Mcap { path, .. } | Error::Decode { path, .. } | Error::Format { path, .. } => {
-            raise(
-                py,
-                "CorruptRecordingError",
-                msg,
-                &[("path", s(path.display().to_string()))],
-            )
+        Error::Io { path, .. } => {
+            raise::<exc::TripodIOError>(py, msg, &[("path", s(path.display().to_string()))])
         }
-        Error::UnknownSchema { path, schema, .. } => raise(
+        Error::Mcap { path, .. } | Error::Decode { path, .. } | Error::Format { path, .. } => {
+            raise::<exc::CorruptRecordingError>(py, msg, &[("path", s(path.display().to_string()))])
+        }
+        Error::UnknownSchema { path, schema, .. } => raise::<exc::CorruptRecordingError>(
             py,
-            "CorruptRecordingError",
             msg,
             &[
                 ("path", s(path.display().to_string())),
                 ("schema", s(schema)),
             ],
         ),
-        Error::Version { path, found, .. } => raise(
+        Error::Version { path, found, .. } => raise::<exc::RecordingVersionError>(
             py,
-            "RecordingVersionError",
             msg,
             &[("path", s(path.display().to_string())), ("found", s(found))],
         ),
-        Error::NoSuchEpisode { path, .. } => raise(
-            py,
-            "RecordingError",
-            msg,
-            &[("path", s(path.display().to_string()))],
-        ),
-        Error::Invalid { .. } => raise(py, "ConfigError", msg, &[]),
-        Error::WriterStopped { .. } => raise(py, "RecordingError", msg, &[]),
+        Error::NoSuchEpisode { path, .. } => {
+            raise::<exc::RecordingError>(py, msg, &[("path", s(path.display().to_string()))])
+        }
+        Error::Invalid { .. } => raise::<exc::ConfigError>(py, msg, &[]),
+        Error::WriterStopped { .. } => raise::<exc::RecordingError>(py, msg, &[]),
     }
 }
 
@@ -240,8 +227,30 @@ fn array2<'py, T: numpy::Element>(
         .into_pyarray(py)
 }
 
-/// The Rust reader's view of a recording (an independent check of the Python reader): a list
-/// of dicts with `episode_id`, `env_index`, `seed`, `observations`, `actions`, `rewards`,
+fn episode_dict<'py>(
+    py: Python<'py>,
+    e: tripod_datasets::Episode,
+    info: &tripod_datasets::RecordingInfo,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (d, a) = (info.observation_dim, info.action_dim);
+    let (k, ni) = (info.reward_terms.len(), info.info_fields.len());
+    let out = PyDict::new(py);
+    out.set_item("episode_id", e.episode_id)?;
+    out.set_item("env_index", e.env_index)?;
+    out.set_item("seed", e.seed)?;
+    out.set_item("observations", array2(py, e.observations, d))?;
+    out.set_item("actions", array2(py, e.actions, a))?;
+    out.set_item("rewards", PyArray1::from_vec(py, e.rewards))?;
+    out.set_item("reward_terms", array2(py, e.reward_terms, k))?;
+    out.set_item("terminations", PyArray1::from_vec(py, e.terminations))?;
+    out.set_item("truncations", PyArray1::from_vec(py, e.truncations))?;
+    out.set_item("physics_faults", PyArray1::from_vec(py, e.physics_faults))?;
+    out.set_item("infos", array2(py, e.infos, ni))?;
+    Ok(out)
+}
+
+/// Every complete episode of a recording, read at once by the Rust reader: a list of dicts
+/// with `episode_id`, `env_index`, `seed`, `observations`, `actions`, `rewards`,
 /// `reward_terms`, `terminations`, `truncations`, `physics_faults`, `infos`.
 #[pyfunction]
 fn read_episodes_native<'py>(
@@ -252,27 +261,66 @@ fn read_episodes_native<'py>(
         let rec = py
             .detach(|| tripod_datasets::read_recording(&path))
             .map_err(|e| dataset_error_to_py(py, e))?;
-        let (d, a) = (rec.info.observation_dim, rec.info.action_dim);
-        let (k, ni) = (rec.info.reward_terms.len(), rec.info.info_fields.len());
         rec.episodes
             .into_iter()
-            .map(|e| {
-                let out = PyDict::new(py);
-                out.set_item("episode_id", e.episode_id)?;
-                out.set_item("env_index", e.env_index)?;
-                out.set_item("seed", e.seed)?;
-                out.set_item("observations", array2(py, e.observations, d))?;
-                out.set_item("actions", array2(py, e.actions, a))?;
-                out.set_item("rewards", PyArray1::from_vec(py, e.rewards))?;
-                out.set_item("reward_terms", array2(py, e.reward_terms, k))?;
-                out.set_item("terminations", PyArray1::from_vec(py, e.terminations))?;
-                out.set_item("truncations", PyArray1::from_vec(py, e.truncations))?;
-                out.set_item("physics_faults", PyArray1::from_vec(py, e.physics_faults))?;
-                out.set_item("infos", array2(py, e.infos, ni))?;
-                Ok(out)
-            })
+            .map(|e| episode_dict(py, e, &rec.info))
             .collect()
     })
+}
+
+/// Every metadata record of one file: `{record name: {key: value}}`.
+#[pyfunction]
+fn read_metadata(
+    py: Python<'_>,
+    path: std::path::PathBuf,
+) -> PyResult<std::collections::BTreeMap<String, std::collections::BTreeMap<String, String>>> {
+    guard(py, || {
+        py.detach(|| tripod_datasets::read_metadata(&path))
+            .map_err(|e| dataset_error_to_py(py, e))
+    })
+}
+
+/// `tripod_datasets::EpisodeReader`: reads a recording file by file, carrying the episodes
+/// that span shards; `read_file` returns the episodes that ended in the file, as dicts (see
+/// `read_episodes_native`).
+#[pyclass(module = "tripod_gym._native")]
+pub struct EpisodeReader {
+    inner: tripod_datasets::EpisodeReader,
+}
+
+#[pymethods]
+impl EpisodeReader {
+    #[new]
+    fn new() -> Self {
+        Self {
+            inner: tripod_datasets::EpisodeReader::new(),
+        }
+    }
+
+    /// Reads the next file (without the GIL).
+    fn read_file<'py>(
+        &mut self,
+        py: Python<'py>,
+        path: std::path::PathBuf,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        guard(py, || {
+            let inner = &mut self.inner;
+            let episodes = py
+                .detach(|| inner.read_file(&path))
+                .map_err(|e| dataset_error_to_py(py, e))?;
+            let info = &self.inner.info().expect("a file was read").0;
+            episodes
+                .into_iter()
+                .map(|e| episode_dict(py, e, info))
+                .collect()
+        })
+    }
+
+    /// Episodes begun and not ended in the files read so far.
+    #[getter]
+    fn incomplete_episodes(&self) -> usize {
+        self.inner.incomplete_episodes()
+    }
 }
 
 /// Registers this module's functions.
@@ -280,5 +328,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(replay_episode, m)?)?;
     m.add_function(wrap_pyfunction!(recover, m)?)?;
     m.add_function(wrap_pyfunction!(read_episodes_native, m)?)?;
+    m.add_function(wrap_pyfunction!(read_metadata, m)?)?;
+    m.add_class::<EpisodeReader>()?;
     Ok(())
 }

@@ -12,7 +12,7 @@ use crate::datasets::{
     dataset_error_to_py, parse_compression, recording_stats, recording_summary, RecordingArgs,
     RecordingStats, RecordingSummary,
 };
-use crate::error::{guard, raise, to_py};
+use crate::error::{exc, guard, raise, to_py};
 
 /// One simulated tripod. Built from canonical TOML (see `normalize_config`).
 #[pyclass(module = "tripod_gym._native", name = "NativeEnv")]
@@ -26,16 +26,24 @@ pub struct NativeEnv {
 /// `(observation, info)`.
 type ResetResult<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f64>>);
 
-/// `(observation, reward, terminated, truncated, physics_fault, reward_terms, info)`.
-type StepResult<'py> = (
-    Bound<'py, PyArray1<f32>>,
-    f32,
-    bool,
-    bool,
-    bool,
-    Bound<'py, PyArray1<f32>>,
-    Bound<'py, PyArray1<f64>>,
-);
+/// What `NativeEnv.step` returns, by name.
+#[pyclass(module = "tripod_gym._native", frozen, get_all)]
+pub struct StepResult {
+    /// f32 `(D,)`.
+    pub observation: Py<PyArray1<f32>>,
+    /// The sum of the reward terms.
+    pub reward: f32,
+    /// The episode ended in a terminal state.
+    pub terminated: bool,
+    /// The episode hit the step limit.
+    pub truncated: bool,
+    /// The episode ended by a physics fault (implies terminated).
+    pub physics_fault: bool,
+    /// f32 `(K,)`: the reward terms.
+    pub reward_terms: Py<PyArray1<f32>>,
+    /// f64 `(I,)`: the diagnostics (`INFO_FIELDS`).
+    pub info: Py<PyArray1<f64>>,
+}
 
 struct Inner {
     env: TripodEnv,
@@ -120,12 +128,11 @@ impl NativeEnv {
         &self,
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<StepResult<'py>> {
+    ) -> PyResult<StepResult> {
         guard(py, || {
             if action.len() != tripod_env::NUM_JOINTS {
-                return Err(raise(
+                return Err(raise::<exc::ActionShapeError>(
                     py,
-                    "ActionShapeError",
                     format!(
                         "action has shape ({},), expected ({},)",
                         action.len(),
@@ -144,15 +151,15 @@ impl NativeEnv {
                 }
                 Ok((out, *inner.env.info()))
             })?;
-            Ok((
-                PyArray1::from_vec(py, obs),
-                out.reward,
-                out.terminated,
-                out.truncated,
-                out.physics_fault,
-                PyArray1::from_vec(py, terms),
-                PyArray1::from_slice(py, &info),
-            ))
+            Ok(StepResult {
+                observation: PyArray1::from_vec(py, obs).unbind(),
+                reward: out.reward,
+                terminated: out.terminated,
+                truncated: out.truncated,
+                physics_fault: out.physics_fault,
+                reward_terms: PyArray1::from_vec(py, terms).unbind(),
+                info: PyArray1::from_slice(py, &info).unbind(),
+            })
         })
     }
 

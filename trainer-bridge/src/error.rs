@@ -8,15 +8,40 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tripod_env::Error;
 
-/// Builds an instance of `tripod_gym.errors.<class>` with `message` and `attrs` set.
-pub fn raise(py: Python<'_>, class: &str, message: String, attrs: &[(&str, Py<PyAny>)]) -> PyErr {
+/// Typed handles to the exception classes of `tripod_gym.errors` (`import_exception!`: the
+/// classes are defined in Python, where they also subclass `ValueError` and friends).
+pub mod exc {
+    pyo3::import_exception!(tripod_gym.errors, ActionOutOfRangeError);
+    pyo3::import_exception!(tripod_gym.errors, ActionShapeError);
+    pyo3::import_exception!(tripod_gym.errors, AnalysisError);
+    pyo3::import_exception!(tripod_gym.errors, ConfigError);
+    pyo3::import_exception!(tripod_gym.errors, CorruptRecordingError);
+    pyo3::import_exception!(tripod_gym.errors, InternalError);
+    pyo3::import_exception!(tripod_gym.errors, NonFiniteActionError);
+    pyo3::import_exception!(tripod_gym.errors, PolicyError);
+    pyo3::import_exception!(tripod_gym.errors, PolicyFileError);
+    pyo3::import_exception!(tripod_gym.errors, PolicyMismatchError);
+    pyo3::import_exception!(tripod_gym.errors, PolicySpecError);
+    pyo3::import_exception!(tripod_gym.errors, RecordingError);
+    pyo3::import_exception!(tripod_gym.errors, RecordingVersionError);
+    pyo3::import_exception!(tripod_gym.errors, ResetNeeded);
+    pyo3::import_exception!(tripod_gym.errors, ShapeError);
+    pyo3::import_exception!(tripod_gym.errors, TripodError);
+    pyo3::import_exception!(tripod_gym.errors, TripodIOError);
+}
+
+/// Builds an instance of the exception class `E` with `message` and `attrs` set.
+pub fn raise<E: pyo3::PyTypeInfo>(
+    py: Python<'_>,
+    message: String,
+    attrs: &[(&str, Py<PyAny>)],
+) -> PyErr {
     let build = || -> PyResult<PyErr> {
-        let cls = py.import("tripod_gym.errors")?.getattr(class)?;
         let kwargs = PyDict::new(py);
         for (k, v) in attrs {
             kwargs.set_item(k, v)?;
         }
-        let exc = cls.call((message.clone(),), Some(&kwargs))?;
+        let exc = E::type_object(py).call((message.clone(),), Some(&kwargs))?;
         Ok(PyErr::from_value(exc))
     };
     // If the Python package itself is broken, still raise something readable.
@@ -39,9 +64,8 @@ pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
             field,
             value,
             reason,
-        } => raise(
+        } => raise::<exc::ConfigError>(
             py,
-            "ConfigError",
             msg,
             &[
                 ("field", obj!(field)),
@@ -49,29 +73,24 @@ pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
                 ("reason", obj!(reason)),
             ],
         ),
-        Error::ConfigParse { origin, message } => raise(
+        Error::ConfigParse { origin, message } => raise::<exc::ConfigError>(
             py,
-            "ConfigError",
             msg,
             &[
                 ("origin", obj!(origin.map(|p| p.display().to_string()))),
                 ("reason", obj!(message)),
             ],
         ),
-        Error::Io { path, .. } => raise(
-            py,
-            "TripodIOError",
-            msg,
-            &[("path", obj!(path.display().to_string()))],
-        ),
+        Error::Io { path, .. } => {
+            raise::<exc::TripodIOError>(py, msg, &[("path", obj!(path.display().to_string()))])
+        }
         Error::NonFiniteAction {
             env_index,
             entry,
             joint,
             value,
-        } => raise(
+        } => raise::<exc::NonFiniteActionError>(
             py,
-            "NonFiniteActionError",
             msg,
             &[
                 ("env_index", obj!(env_index)),
@@ -86,9 +105,8 @@ pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
             joint,
             value,
             ..
-        } => raise(
+        } => raise::<exc::ActionOutOfRangeError>(
             py,
-            "ActionOutOfRangeError",
             msg,
             &[
                 ("env_index", obj!(env_index)),
@@ -102,26 +120,21 @@ pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
             expected,
             actual,
         } => {
-            let class = if name == "actions" || name == "action" {
-                "ActionShapeError"
+            let attrs = [
+                ("name", obj!(name)),
+                ("expected", obj!(expected)),
+                ("actual", obj!(actual)),
+            ];
+            if name == "actions" || name == "action" {
+                raise::<exc::ActionShapeError>(py, msg, &attrs)
             } else {
-                "ShapeError"
-            };
-            raise(
-                py,
-                class,
-                msg,
-                &[
-                    ("name", obj!(name)),
-                    ("expected", obj!(expected)),
-                    ("actual", obj!(actual)),
-                ],
-            )
+                raise::<exc::ShapeError>(py, msg, &attrs)
+            }
         }
         Error::NeedsReset { env_index } => {
-            raise(py, "ResetNeeded", msg, &[("env_index", obj!(env_index))])
+            raise::<exc::ResetNeeded>(py, msg, &[("env_index", obj!(env_index))])
         }
-        other => raise(py, "TripodError", other.to_string(), &[]),
+        other => raise::<exc::TripodError>(py, other.to_string(), &[]),
     }
 }
 
@@ -136,9 +149,8 @@ pub fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> 
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
-            Err(raise(
+            Err(raise::<exc::InternalError>(
                 py,
-                "InternalError",
                 format!("internal error in tripod-gym (please report): {what}"),
                 &[],
             ))
@@ -153,24 +165,19 @@ pub fn policy_to_py(py: Python<'_>, err: tripod_policies::Error) -> PyErr {
     let msg = err.to_string();
     let s = |v: String| py_str(py, v);
     match err {
-        P::Spec { spec, reason } => raise(
+        P::Spec { spec, reason } => {
+            raise::<exc::PolicySpecError>(py, msg, &[("spec", s(spec)), ("reason", s(reason))])
+        }
+        P::BadFile { path, reason } => raise::<exc::PolicyFileError>(
             py,
-            "PolicySpecError",
-            msg,
-            &[("spec", s(spec)), ("reason", s(reason))],
-        ),
-        P::BadFile { path, reason } => raise(
-            py,
-            "PolicyFileError",
             msg,
             &[
                 ("path", s(path.display().to_string())),
                 ("reason", s(reason)),
             ],
         ),
-        P::ContractMismatch { field, policy, env } => raise(
+        P::ContractMismatch { field, policy, env } => raise::<exc::PolicyMismatchError>(
             py,
-            "PolicyMismatchError",
             msg,
             &[("field", s(field)), ("policy", s(policy)), ("env", s(env))],
         ),
@@ -187,7 +194,7 @@ pub fn policy_to_py(py: Python<'_>, err: tripod_policies::Error) -> PyErr {
             },
         ),
         P::Env(e) => to_py(py, e),
-        P::Inference(_) => raise(py, "PolicyError", msg, &[]),
+        P::Inference(_) => raise::<exc::PolicyError>(py, msg, &[]),
     }
 }
 

@@ -5,7 +5,7 @@ use pyo3::prelude::*;
 use tripod_policies::gait::{GaitConfig, GaitKind, Repositioning, ScriptedGait};
 
 use crate::config::parse;
-use crate::error::{guard, raise, to_py};
+use crate::error::{exc, guard, raise, to_py};
 
 /// A scripted gait (`shift-and-lift` or `kick-and-swing`) for envs of `config_toml`;
 /// `gait_toml` overrides its parameters (`GaitConfig` fields) over that gait's defaults.
@@ -29,9 +29,8 @@ impl NativeGait {
         guard(py, || {
             let cfg = parse(py, config_toml)?;
             let kind = GaitKind::from_name(kind).ok_or_else(|| {
-                raise(
+                raise::<exc::ConfigError>(
                     py,
-                    "ConfigError",
                     format!("unknown gait {kind:?}: one of shift-and-lift, kick-and-swing"),
                     &[],
                 )
@@ -62,9 +61,8 @@ impl NativeGait {
                 None => self.inner.act(None),
                 Some(o) => {
                     if o.len() != self.obs_dim {
-                        return Err(raise(
+                        return Err(raise::<exc::ShapeError>(
                             py,
-                            "ShapeError",
                             format!(
                                 "`obs` has shape ({},), expected ({},)",
                                 o.len(),

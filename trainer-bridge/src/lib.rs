@@ -28,6 +28,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     policies::register(m)?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
+    m.add_class::<vec_env::VecStepResult>()?;
+    m.add_class::<env::StepResult>()?;
     m.add_class::<gait::NativeGait>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
     Ok(())

@@ -13,10 +13,10 @@ use tripod_env::NUM_JOINTS;
 
 use crate::analysis::vec_of;
 use crate::config::parse;
-use crate::error::{guard, raise};
+use crate::error::{exc, guard, raise};
 
 fn params_of(py: Python<'_>, config_toml: &str) -> PyResult<PhysicsParams> {
-    Ok(PhysicsParams::from_config(&parse(py, config_toml)?))
+    Ok(parse(py, config_toml)?.physics_params())
 }
 
 /// The kinematic tree as plain data: per body (platform first) its name, parent (-1 for the
@@ -105,9 +105,8 @@ fn reduced_dynamics<'py>(
         let m = tree.mass_matrix(&kin);
         let h = tree.inverse_dynamics(&kin, &v, &VecV::zeros());
         let factor = MassFactor::new(&m, &[0.0; NUM_JOINTS]).ok_or_else(|| {
-            raise(
+            raise::<exc::AnalysisError>(
                 py,
-                "AnalysisError",
                 "the mass matrix is not positive definite".to_string(),
                 &[],
             )

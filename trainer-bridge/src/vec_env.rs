@@ -18,7 +18,7 @@ use crate::datasets::{
     dataset_error_to_py, parse_compression, recording_stats, recording_summary, RecordingArgs,
     RecordingStats, RecordingSummary,
 };
-use crate::error::{guard, raise, to_py};
+use crate::error::{exc, guard, raise, to_py};
 
 const INFO_DIM: usize = INFO_FIELDS.len();
 
@@ -27,9 +27,8 @@ fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<AutoresetMode> {
         "next-step" => Ok(AutoresetMode::NextStep),
         "same-step" => Ok(AutoresetMode::SameStep),
         "disabled" => Ok(AutoresetMode::Disabled),
-        other => Err(raise(
+        other => Err(raise::<exc::ConfigError>(
             py,
-            "ConfigError",
             format!("invalid autoreset mode {other:?}: must be next-step, same-step or disabled"),
             &[],
         )),
@@ -62,19 +61,31 @@ struct Inner {
 /// `(observations, info)` after a reset.
 type ResetArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f64>>);
 
-/// Copies of the step buffers, in the order documented on `NativeVecEnv.step`.
-type StepArrays<'py> = (
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray1<f32>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<bool>>,
-    Option<Bound<'py, PyArray2<f32>>>,
-    Option<Bound<'py, PyArray2<f64>>>,
-);
+/// What `NativeVecEnv.step` returns: fresh copies of the step buffers, by name.
+#[pyclass(module = "tripod_gym._native", frozen, get_all)]
+pub struct VecStepResult {
+    /// f32 `(N, D)`: the observations (the next episode's first where an env reset).
+    pub observations: Py<PyArray2<f32>>,
+    /// f32 `(N,)`.
+    pub rewards: Py<PyArray1<f32>>,
+    /// bool `(N,)`.
+    pub terminated: Py<PyArray1<bool>>,
+    /// bool `(N,)`.
+    pub truncated: Py<PyArray1<bool>>,
+    /// bool `(N,)`: the episode ended by a physics fault.
+    pub physics_fault: Py<PyArray1<bool>>,
+    /// f32 `(N, K)`: the reward terms (those of the terminal step where `has_final`).
+    pub reward_terms: Py<PyArray2<f32>>,
+    /// f64 `(N, I)`: the diagnostics (`INFO_FIELDS`).
+    pub info: Py<PyArray2<f64>>,
+    /// bool `(N,)`: the env ended an episode in this step and its final observation is in
+    /// `final_observations` (same-step mode only).
+    pub has_final: Py<PyArray1<bool>>,
+    /// f32 `(N, D)`, or None when no env has a final observation.
+    pub final_observations: Option<Py<PyArray2<f32>>>,
+    /// f64 `(N, I)`, or None when no env has a final observation.
+    pub final_info: Option<Py<PyArray2<f64>>>,
+}
 
 impl NativeVecEnv {
     fn with_inner<T: Send>(
@@ -125,9 +136,8 @@ impl NativeVecEnv {
             let config_toml = cfg.to_toml_string();
             let mode = parse_mode(py, autoreset_mode)?;
             if num_threads == Some(0) {
-                return Err(raise(
+                return Err(raise::<exc::ConfigError>(
                     py,
-                    "ConfigError",
                     "invalid config: `num_threads` = 0: must be >= 1".into(),
                     &[],
                 ));
@@ -214,22 +224,19 @@ impl NativeVecEnv {
         })
     }
 
-    /// Steps all envs with float32 actions of shape `(num_envs, 9)`. Returns fresh arrays:
-    /// `(observations, rewards, terminated, truncated, physics_fault, reward_terms, info,
-    /// has_final, final_observations, final_info)`; the last two are None when no env has a
-    /// final observation (same-step mode only). In same-step mode the reward terms and
-    /// physics_fault of an env with `has_final` are those of its terminal step.
+    /// Steps all envs with float32 actions of shape `(num_envs, 9)`. Returns a
+    /// `VecStepResult` of fresh arrays. In same-step mode the reward terms and physics_fault
+    /// of an env with `has_final` are those of its terminal step.
     fn step<'py>(
         &self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<StepArrays<'py>> {
+    ) -> PyResult<VecStepResult> {
         guard(py, || {
             let shape = actions.shape();
             if shape != [self.num_envs, NUM_JOINTS] {
-                return Err(raise(
+                return Err(raise::<exc::ActionShapeError>(
                     py,
-                    "ActionShapeError",
                     format!(
                         "actions have shape {shape:?}, expected ({}, {NUM_JOINTS})",
                         self.num_envs
@@ -249,18 +256,19 @@ impl NativeVecEnv {
                 Ok(inner.vec.buffers().clone())
             })?;
             let any_final = b.has_final.iter().any(|&f| f);
-            Ok((
-                Self::array2(py, b.observations, self.obs_dim),
-                PyArray1::from_vec(py, b.rewards),
-                PyArray1::from_vec(py, b.terminated),
-                PyArray1::from_vec(py, b.truncated),
-                PyArray1::from_vec(py, b.physics_fault),
-                Self::array2(py, b.reward_terms, self.reward_terms.len()),
-                Self::array2(py, b.info, INFO_DIM),
-                PyArray1::from_vec(py, b.has_final),
-                any_final.then(|| Self::array2(py, b.final_observations, self.obs_dim)),
-                any_final.then(|| Self::array2(py, b.final_info, INFO_DIM)),
-            ))
+            Ok(VecStepResult {
+                observations: Self::array2(py, b.observations, self.obs_dim).unbind(),
+                rewards: PyArray1::from_vec(py, b.rewards).unbind(),
+                terminated: PyArray1::from_vec(py, b.terminated).unbind(),
+                truncated: PyArray1::from_vec(py, b.truncated).unbind(),
+                physics_fault: PyArray1::from_vec(py, b.physics_fault).unbind(),
+                reward_terms: Self::array2(py, b.reward_terms, self.reward_terms.len()).unbind(),
+                info: Self::array2(py, b.info, INFO_DIM).unbind(),
+                has_final: PyArray1::from_vec(py, b.has_final).unbind(),
+                final_observations: any_final
+                    .then(|| Self::array2(py, b.final_observations, self.obs_dim).unbind()),
+                final_info: any_final.then(|| Self::array2(py, b.final_info, INFO_DIM).unbind()),
+            })
         })
     }
 
@@ -327,9 +335,8 @@ impl NativeVecEnv {
     /// Rebuilds the worker pool with `num_threads` threads (results do not change).
     fn set_num_threads(&mut self, py: Python<'_>, num_threads: usize) -> PyResult<()> {
         if num_threads == 0 {
-            return Err(raise(
+            return Err(raise::<exc::ConfigError>(
                 py,
-                "ConfigError",
                 "invalid config: `num_threads` = 0: must be >= 1".into(),
                 &[],
             ));

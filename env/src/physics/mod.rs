@@ -7,40 +7,28 @@
 
 use nalgebra::{Isometry3, Vector3};
 
-use crate::config::{Backend, ContactConfig, EnvConfig, SimConfig};
 use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
+pub mod config;
 pub mod rapier;
 pub mod reduced;
+
+pub use config::{Backend, ContactConfig, RapierConfig, SimConfig};
 
 /// Everything a backend needs to build a world.
 #[derive(Clone, Debug)]
 pub struct PhysicsParams {
     /// Geometry and mass distribution.
     pub model: RobotModel,
-    /// Friction and restitution.
+    /// Friction, restitution, which legs collide.
     pub contact: ContactConfig,
     /// Step size, solver iterations, gravity.
     pub sim: SimConfig,
     /// Reflected rotor inertia added about each joint axis, kg m^2.
     pub joint_armature_kg_m2: f64,
-    /// Whether each leg (all its links and its foot) collides at all (validation tests take one
-    /// leg out of contact to get the thesis's two-leg stance).
-    pub leg_contact_enabled: [bool; NUM_LEGS],
 }
 
 impl PhysicsParams {
-    /// The parameters of `cfg`'s world, every leg in contact.
-    pub fn from_config(cfg: &EnvConfig) -> Self {
-        Self {
-            model: RobotModel::new(&cfg.robot),
-            contact: cfg.contact.clone(),
-            sim: cfg.sim.clone(),
-            joint_armature_kg_m2: cfg.motor.reflected_inertia_kg_m2(),
-            leg_contact_enabled: [true; NUM_LEGS],
-        }
-    }
-
     /// Principal inertia of link `link` as the configured backend simulates it, kg m^2: the
     /// config's, each moment raised to at least `sim.min_link_inertia_kg_m2` (see
     /// [`SimConfig::min_link_inertia_kg_m2`]); on rapier plus the reflected rotor inertia

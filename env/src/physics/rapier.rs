@@ -7,7 +7,7 @@
 //! (with rapier's default iterations they sagged). So: impulse joints, warm-started. With the
 //! motors' damping integrated implicitly (a force-based velocity motor per joint) and the
 //! link-inertia floor of `sim.min_link_inertia_kg_m2`, 6 substeps hold the pose with foot
-//! forces steady to 0.01 N (`sim.solver_iterations`).
+//! forces steady to 0.01 N (`sim.rapier.substeps`).
 //!
 //! Mass properties come only from the config (colliders have zero density), so the model the
 //! analysis sees and the bodies rapier integrates are the same. Motor torques are applied as
@@ -110,9 +110,9 @@ impl RapierBackend {
         world.gravity = Vec3::new(0.0, 0.0, -params.sim.gravity_m_per_s2 as f32);
         let ip = &mut world.integration_parameters;
         ip.dt = params.sim.physics_dt_secs as f32;
-        ip.num_solver_iterations = params.sim.solver_iterations;
-        ip.num_internal_pgs_iterations = params.sim.solver_pgs_iterations;
-        ip.num_internal_stabilization_iterations = params.sim.solver_stabilization_iterations;
+        ip.num_solver_iterations = params.sim.rapier.substeps;
+        ip.num_internal_pgs_iterations = params.sim.rapier.pgs_iterations;
+        ip.num_internal_stabilization_iterations = params.sim.rapier.stabilization_iterations;
         ip.warmstart_joints = true;
         // Feet move a few mm per step; recycling stale contact points (up to 5 cm by default)
         // would blur touchdown and lift-off, which is what gaits are made of.
@@ -201,7 +201,7 @@ impl RapierBackend {
         let mut feet = [platform_collider; NUM_LEGS];
         let no_contact = InteractionGroups::new(Group::NONE, Group::NONE, InteractionTestMode::And);
         for leg in 0..NUM_LEGS {
-            let g = if params.leg_contact_enabled[leg] {
+            let g = if params.contact.leg_collides[leg] {
                 groups_for(Some(leg))
             } else {
                 no_contact

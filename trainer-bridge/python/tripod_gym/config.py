@@ -19,6 +19,7 @@ from functools import lru_cache
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _native
 from .errors import ConfigError, TripodIOError
@@ -200,6 +201,38 @@ def check_seed(seed: Any, what: str = "seed") -> int:
     if not 0 <= int(seed) < SEED_LIMIT:
         raise SeedError(f"{what} = {seed} outside [0, 2**64)")
     return int(seed)
+
+
+class Seeding:
+    """Per-env seeding, written once for :class:`tripod_gym.TripodEnv`,
+    :class:`tripod_gym.vector.TripodVectorEnv` and :class:`tripod_gym.sb3.TripodVecEnv`: an
+    explicit seed restarts an env's generator; None continues it once the env was seeded,
+    and before that draws fresh entropy from `entropy` (as gymnasium does)."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.seeded = np.zeros(num_envs, np.bool_)
+
+    def resolve(self, per_env: list[Any], selected: NDArray[np.bool_],
+                entropy: np.random.Generator) -> list[int | None]:
+        """The seed each env resets with (None: continue), every explicit one checked."""
+        seeds = [None if s is None else check_seed(s, f"seed[{i}]") for i, s in enumerate(per_env)]
+        return [int(entropy.integers(0, 2**63 - 1)) if s is None and sel and not done else s
+                for s, sel, done in zip(seeds, selected.tolist(), self.seeded.tolist())]
+
+    def reset(self, native: Any, per_env: list[Any], selected: NDArray[np.bool_],
+              entropy: np.random.Generator | None = None) -> tuple[Any, Any]:
+        """Resets the `selected` envs of a ``NativeVecEnv``; returns its ``(obs, info)``."""
+        seeds = self.resolve(per_env, selected, entropy or np.random.default_rng())
+        explicit = selected & np.array([s is not None for s in seeds])
+        carry_on = selected & ~explicit
+        out = None
+        if explicit.any():
+            out = native.reset(None, [0 if s is None else s for s in seeds], explicit)
+        if carry_on.any():
+            out = native.reset(None, None, carry_on)
+        self.seeded |= selected
+        assert out is not None, "at least one env is selected"
+        return out
 
 
 def check_count(value: Any, what: str) -> int:

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
-from .config import build_config, check_seed
+from .config import Seeding, build_config, check_seed
 from .datasets import Recordable
 from .errors import ActionDtypeError, ActionShapeError, ConfigError
 
@@ -185,7 +185,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._info_keys = info_keys(self.reward_terms)
         self.observation_space, self.action_space = single_spaces(self._native.observation_dim)
         self.metadata = {**type(self).metadata, "render_fps": control_fps(self.config)}
-        self._seeded = False
+        self._seeding = Seeding(1)
 
     def _info(self, terms: Any, diag: Any, fault: bool) -> dict[str, Any]:
         values = [float(v) for v in terms] + [float(v) for v in diag] + [bool(fault)]
@@ -200,11 +200,9 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if seed is not None:
             seed = check_seed(seed)
         super().reset(seed=seed)
-        native_seed = seed
-        if seed is None and not self._seeded:
-            # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
-            native_seed = int(self.np_random.integers(0, 2**63 - 1))
-        self._seeded = True
+        # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
+        (native_seed,) = self._seeding.resolve([seed], np.ones(1, np.bool_), self.np_random)
+        self._seeding.seeded[:] = True
         obs, diag = self._native.reset(native_seed)
         return obs, self._info([0.0] * len(self.reward_terms), diag, False)
 
@@ -212,8 +210,9 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         act = as_action(action, (NUM_JOINTS,))
-        obs, reward, terminated, truncated, fault, terms, diag = self._native.step(act)
-        return obs, float(reward), terminated, truncated, self._info(terms, diag, fault)
+        r = self._native.step(act)
+        return (r.observation, float(r.reward), r.terminated, r.truncated,
+                self._info(r.reward_terms, r.info, r.physics_fault))
 
     def ground_truth(self) -> dict[str, Any] | None:
         """The simulated state (platform pose, joint angles and velocities), or None after a

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _native
 from .datasets import Recordable
-from .config import build_config, check_count, check_seed
+from .config import Seeding, build_config, check_count
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, TripodError
 
@@ -114,26 +114,15 @@ class TripodVecEnv(Recordable, VecEnv):
         super().__init__(num_envs, obs_space, act_space)
         self.metadata = metadata
         self._actions: NDArray[np.float32] | None = None
-        self._env_seeded = np.zeros(num_envs, np.bool_)
+        self._seeding = Seeding(num_envs)
 
     # -- core API ---------------------------------------------------------------------------
 
     def reset(self) -> VecEnvObs:
         if any(self._options):
             raise ConfigError(f"unknown reset options {self._options[0]}: none are supported")
-        # An env without a seed continues its generator once seeded; before that it draws
-        # fresh entropy (as a single TripodEnv does).
-        per_env = [None if s is None else check_seed(s, f"seed[{i}]")
-                   for i, s in enumerate(self._seeds)]
-        fresh = np.random.default_rng()
-        per_env = [int(fresh.integers(0, 2**63 - 1)) if s is None and not self._env_seeded[i]
-                   else s for i, s in enumerate(per_env)]
-        explicit = np.array([s is not None for s in per_env])
-        if explicit.any():
-            obs, _ = self._native.reset(None, [0 if s is None else s for s in per_env], explicit)
-        if (~explicit).any():
-            obs, _ = self._native.reset(None, None, ~explicit)
-        self._env_seeded[:] = True
+        obs, _ = self._seeding.reset(self._native, list(self._seeds),
+                                     np.ones(self.num_envs, np.bool_))
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
@@ -145,8 +134,11 @@ class TripodVecEnv(Recordable, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise TripodError("step_wait() without step_async()")
-        (obs, rewards, terminated, truncated, fault, terms, diag, has_final, final_obs,
-         final_diag) = self._native.step(self._actions)
+        r = self._native.step(self._actions)
+        obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
+                                                      r.truncated, r.physics_fault)
+        terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
+                                                         r.final_observations, r.final_info)
         self._actions = None
         dones = terminated | truncated
         if self.full_info:

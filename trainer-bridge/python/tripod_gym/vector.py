@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from . import _native
 from .datasets import Recordable
-from .config import build_config, check_count, check_seed
+from .config import Seeding, build_config, check_count, check_seed
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
 from .errors import ConfigError, SeedError, ShapeError, TripodError
 
@@ -86,7 +86,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
             config_toml, num_envs, _MODES[self.autoreset_mode], num_threads
         )
         self.num_envs = num_envs
-        self._env_seeded = np.zeros(num_envs, np.bool_)
+        self._seeding = Seeding(num_envs)
         self.config_toml: str = self._native.config_toml
         self.config: dict[str, Any] = tomllib.loads(self.config_toml)
         self.task: str = self.config["task"]["kind"]
@@ -155,24 +155,11 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
             per_env = list(seed)
             if len(per_env) != n:
                 raise ShapeError(f"got {len(per_env)} seeds for {n} envs")
-            per_env = [None if s is None else check_seed(s, f"seed[{i}]")
-                       for i, s in enumerate(per_env)]
         else:
             raise SeedError(
                 f"seed must be an integer, a list of one per env, or None; got {type(seed).__name__}"
             )
-        fresh = np.random.default_rng()
-        for i in range(n):
-            if per_env[i] is None and selected[i] and not self._env_seeded[i]:
-                per_env[i] = int(fresh.integers(0, 2**63 - 1))
-        explicit = selected & np.array([s is not None for s in per_env])
-        carry_on = selected & ~explicit
-        if explicit.any():
-            seeds = [0 if s is None else s for s in per_env]
-            obs, diag = self._native.reset(None, seeds, explicit)
-        if carry_on.any():
-            obs, diag = self._native.reset(None, None, carry_on)
-        self._env_seeded |= selected
+        obs, diag = self._seeding.reset(self._native, per_env, selected)
         infos = self._infos(
             np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_),
             selected,
@@ -185,8 +172,11 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
         acts = as_action(actions, (self.num_envs, NUM_JOINTS))
-        (obs, rewards, terminated, truncated, fault, terms, diag, has_final, final_obs,
-         final_diag) = self._native.step(acts)
+        r = self._native.step(acts)
+        obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
+                                                      r.truncated, r.physics_fault)
+        terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
+                                                         r.final_observations, r.final_info)
         n = self.num_envs
         everyone = np.ones(n, np.bool_)
         if final_obs is None:

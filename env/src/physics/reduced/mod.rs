@@ -192,8 +192,8 @@ impl ReducedBackend {
                 centre_in_link: Vector3::new(cfg.thigh_length_m, 0.0, 0.0),
                 radius_m: cfg.link_width_m / 2.0,
             };
-            point_enabled[leg] = params.leg_contact_enabled[leg];
-            point_enabled[NUM_LEGS + leg] = params.leg_contact_enabled[leg];
+            point_enabled[leg] = params.contact.leg_collides[leg];
+            point_enabled[NUM_LEGS + leg] = params.contact.leg_collides[leg];
         }
         let limits = std::array::from_fn(|j| cfg.joint_limits.of_joint(j % JOINTS_PER_LEG));
         let base_rot = init.world_from_base.rotation;
@@ -371,16 +371,14 @@ impl ReducedBackend {
     }
 }
 
-impl PhysicsBackend for ReducedBackend {
-    fn step(&mut self, drive: &JointDrive, base_impulse_ns: Option<Vector3<f64>>) {
-        let dt = self.dt;
-        let half = 0.5 * dt;
-        // Drift: half a step at the current velocity; the dynamics are evaluated there.
-        let lin = Vector3::new(self.v[0], self.v[1], self.v[2]);
-        let ang = Vector3::new(self.v[3], self.v[4], self.v[5]);
+impl ReducedBackend {
+    /// Moves positions by `half` a step at velocity `v`, and updates the kinematics there.
+    fn drift(&mut self, v: &VecV, half: f64) {
+        let lin = Vector3::new(v[0], v[1], v[2]);
+        let ang = Vector3::new(v[3], v[4], v[5]);
         self.world_from_base = integrate_base(&self.world_from_base, &lin, &ang, half);
         for j in 0..NUM_JOINTS {
-            self.joint_pos_rad[j] += half * self.v[6 + j];
+            self.joint_pos_rad[j] += half * v[6 + j];
         }
         self.tree.update_kinematics(
             &mut self.kin,
@@ -388,6 +386,16 @@ impl PhysicsBackend for ReducedBackend {
             &self.joint_pos_rad,
             &self.v,
         );
+    }
+
+    /// The mass matrix's factor and the end-of-step velocity without constraints (None when
+    /// the mass matrix is not positive definite: the state blew up).
+    fn free_velocity(
+        &mut self,
+        drive: &JointDrive,
+        base_impulse_ns: Option<Vector3<f64>>,
+    ) -> Option<(MassFactor, VecV)> {
+        let dt = self.dt;
         let tree = &self.tree;
         let kin = &self.kin;
         tree.mass_matrix_into(kin, &mut self.work.mass);
@@ -400,10 +408,7 @@ impl PhysicsBackend for ReducedBackend {
         };
         let extra: [f64; NUM_JOINTS] =
             std::array::from_fn(|j| dt * drive.damping_nm_s_per_rad[j].max(0.0));
-        let Some(factor) = MassFactor::new(m, &extra) else {
-            self.blow_up();
-            return;
-        };
+        let factor = MassFactor::new(m, &extra)?;
         let mut rhs = -h;
         for j in 0..NUM_JOINTS {
             rhs[6 + j] +=
@@ -424,6 +429,15 @@ impl PhysicsBackend for ReducedBackend {
         self.bias_prev = Some(h_mid);
         let v_free = v_explicit + factor.solve(&((h - h_mid) * dt));
 
+        Some((factor, v_free))
+    }
+
+    /// Fills the constraint problem (contact and joint-limit rows, their targets and the
+    /// Delassus matrix `W`) for the free velocity; returns the number of rows.
+    fn constraint_rows(&mut self, factor: &MassFactor, v_free: &VecV) -> usize {
+        let dt = self.dt;
+        let half = 0.5 * dt;
+        let kin = &self.kin;
         // Constraint rows. Each touches the platform's 6 coordinates and at most one leg's
         // 3, which makes W = J M^-1 J^T cheap through M's block structure:
         // W_ik = g_i^T S^-1 g_k + [same leg] r_i^T D^-1 r_k, with g = r_base - B D^-1 r_leg,
@@ -450,7 +464,7 @@ impl PhysicsBackend for ReducedBackend {
             }
             let jac = point_jacobian(kin, spec.link, &point);
             let vn_now = (jac.row(2) * self.v)[0];
-            let vn_free = (jac.row(2) * v_free)[0];
+            let vn_free = (jac.row(2) * *v_free)[0];
             // Positions are at mid-step: the rest of the step moves them by dt / 2 times the
             // end-of-step velocity.
             if gap + half * vn_free.min(vn_now) > CONTACT_MARGIN_M {
@@ -484,7 +498,7 @@ impl PhysicsBackend for ReducedBackend {
                     RowKind::Tangent { normal_row }
                 };
                 let target = if axis == 2 { b } else { 0.0 };
-                problem.r[n] = target - rows[n].dot(&v_free);
+                problem.r[n] = target - rows[n].dot(&*v_free);
                 row_point[n] = p;
                 row_axis[n] = axis;
                 n += 1;
@@ -540,6 +554,21 @@ impl PhysicsBackend for ReducedBackend {
                 problem.w[k][i] = w;
             }
         }
+        n
+    }
+
+    /// Solves the velocity-level constraint problem of `n` rows: the end-of-step velocity and
+    /// each contact point's world-frame force, N.
+    fn velocity_solve(
+        &mut self,
+        factor: &MassFactor,
+        v_free: &VecV,
+        n: usize,
+    ) -> (VecV, [Vector3<f64>; NUM_POINTS]) {
+        let dt = self.dt;
+        let work = &mut *self.work;
+        let (problem, rows) = (&mut work.problem, &work.rows);
+        let (row_point, row_axis) = (&work.row_point, &work.row_axis);
         let lambda = problem.solve();
         let mut impulse = VecV::zeros();
         let mut contact_force_n = [Vector3::zeros(); NUM_POINTS];
@@ -553,9 +582,18 @@ impl PhysicsBackend for ReducedBackend {
         let v_new = if n > 0 {
             v_free + factor.solve(&impulse)
         } else {
-            v_free
+            *v_free
         };
 
+        (v_new, contact_force_n)
+    }
+
+    /// The position pass over the `n` rows of the velocity solve: the velocity that moves
+    /// the positions in the second half drift.
+    fn position_pass(&mut self, factor: &MassFactor, v_new: &VecV, n: usize) -> VecV {
+        let half = 0.5 * self.dt;
+        let work = &mut *self.work;
+        let (problem, rows) = (&work.problem, &work.rows);
         // Position pass (split impulse): pseudo-velocities that move positions only, never
         // momentum. A foot that touched down this step ends on the ground, not hovering by its
         // last step's travel (bilateral on the normal), and a penetration beyond the slop is
@@ -609,9 +647,20 @@ impl PhysicsBackend for ReducedBackend {
             }
             v_new + factor.solve(&shift)
         } else {
-            v_new
+            *v_new
         };
 
+        v_pos
+    }
+
+    /// The second half drift at `v_pos`, the new velocity `v_new`, and the state read-out.
+    fn finish_step(
+        &mut self,
+        v_new: &VecV,
+        v_pos: &VecV,
+        contact_force_n: &[Vector3<f64>; NUM_POINTS],
+    ) {
+        let (dt, half) = (self.dt, 0.5 * self.dt);
         let lin = Vector3::new(v_pos[0], v_pos[1], v_pos[2]);
         let ang = Vector3::new(v_pos[3], v_pos[4], v_pos[5]);
         // Drift: the second half step at the end-of-step velocity (plus the position pass).
@@ -619,7 +668,7 @@ impl PhysicsBackend for ReducedBackend {
         for j in 0..NUM_JOINTS {
             self.joint_pos_rad[j] += half * v_pos[6 + j];
         }
-        self.v = v_new;
+        self.v = *v_new;
         self.state.time_secs += dt;
         match self.detail {
             StateDetail::Full => {
@@ -629,10 +678,29 @@ impl PhysicsBackend for ReducedBackend {
                     &self.joint_pos_rad,
                     &self.v,
                 );
-                self.read_state(&contact_force_n, true);
+                self.read_state(contact_force_n, true);
             }
-            StateDetail::MotorLoop => self.read_motor_state(&contact_force_n),
+            StateDetail::MotorLoop => self.read_motor_state(contact_force_n),
         }
+    }
+}
+
+impl PhysicsBackend for ReducedBackend {
+    /// One step, in phases: drift half a step, the free velocity (mass matrix, bias, drives),
+    /// the constraint rows and their Delassus matrix, the velocity solve, the position pass,
+    /// and the second half drift with the state read-out.
+    fn step(&mut self, drive: &JointDrive, base_impulse_ns: Option<Vector3<f64>>) {
+        let half = 0.5 * self.dt;
+        let v = self.v;
+        self.drift(&v, half);
+        let Some((factor, v_free)) = self.free_velocity(drive, base_impulse_ns) else {
+            self.blow_up();
+            return;
+        };
+        let n = self.constraint_rows(&factor, &v_free);
+        let (v_new, contact_force_n) = self.velocity_solve(&factor, &v_free, n);
+        let v_pos = self.position_pass(&factor, &v_new, n);
+        self.finish_step(&v_new, &v_pos, &contact_force_n);
     }
 
     fn set_state_detail(&mut self, detail: StateDetail) {
