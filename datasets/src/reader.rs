@@ -93,16 +93,21 @@ pub fn recording_files(path: impl AsRef<Path>) -> Result<Vec<PathBuf>> {
     }
 }
 
-/// Reads the description and config of one file (from its metadata records).
-pub fn read_info(path: &Path, bytes: &[u8]) -> Result<(RecordingInfo, String)> {
-    let summary = mcap::Summary::read(bytes)
+/// The summary section of a finished file.
+fn summary_of(path: &Path, bytes: &[u8]) -> Result<mcap::Summary> {
+    mcap::Summary::read(bytes)
         .map_err(|e| Error::mcap(path, e))?
         .ok_or_else(|| {
             Error::format(
                 path,
                 "the file has no summary (was the writer killed? `tripod recover` rebuilds it)",
             )
-        })?;
+        })
+}
+
+/// Reads the description and config of one file (from its metadata records).
+pub fn read_info(path: &Path, bytes: &[u8]) -> Result<(RecordingInfo, String)> {
+    let summary = summary_of(path, bytes)?;
     let mut info = None;
     let mut config = None;
     for idx in &summary.metadata_indexes {
@@ -137,14 +142,7 @@ pub fn read_info(path: &Path, bytes: &[u8]) -> Result<(RecordingInfo, String)> {
 /// there; the error says to run `tripod recover` where it is not).
 pub fn read_metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, "reading", e))?;
-    let summary = mcap::Summary::read(&bytes)
-        .map_err(|e| Error::mcap(path, e))?
-        .ok_or_else(|| {
-            Error::format(
-                path,
-                "the file has no summary (was the writer killed? `tripod recover` rebuilds it)",
-            )
-        })?;
+    let summary = summary_of(path, &bytes)?;
     let mut out = BTreeMap::new();
     for idx in &summary.metadata_indexes {
         let m = mcap::read::metadata(&bytes, idx).map_err(|e| Error::mcap(path, e))?;

@@ -103,16 +103,23 @@ fn walks_forward_without_falling_on_both_engines(kind: GaitKind) {
         p / r,
         pn / rn
     );
-    // Issue 5: the engines agree on a scripted gait's displacement over 10 s within 10%.
-    // They differ in friction (rapier's is 8-15% weaker than Coulomb, see
-    // physics_validation) and where rotor inertia sits, so feet slip differently; 10% is the
-    // issue's bound.
+    // The engines agree on a scripted gait's displacement over 10 s. Measured (2026-12):
+    // shift-and-lift 1.8% apart, kick-and-swing 8.8% (rapier further). Shift-and-lift keeps
+    // three feet or a statically stable two down, so the bound is 5%. Kick-and-swing rolls
+    // the robot over its support line with the swing foot planted, near the friction limit,
+    // where the engines differ by construction (rapier's friction is 8-15% weaker than
+    // Coulomb's, see physics_validation, and its rotor inertia sits in the links): its bound
+    // stays the original 10%, and is not tightened to the measurement.
+    let bound = match kind {
+        GaitKind::ShiftAndLift => 0.05,
+        GaitKind::KickAndSwing => 0.10,
+    };
     assert!(
-        (p / r - 1.0).abs() < 0.10,
+        (p / r - 1.0).abs() < bound,
         "{kind:?} forward: reduced {r:.3} m, rapier {p:.3} m"
     );
     assert!(
-        (pn / rn - 1.0).abs() < 0.10,
+        (pn / rn - 1.0).abs() < bound,
         "{kind:?} distance: reduced {rn:.3} m, rapier {pn:.3} m"
     );
 }

@@ -1,5 +1,5 @@
 //! `tripod-datasets` for Python: replay, recovery, the Rust reader, and what
-//! `NativeEnv.start_recording` and `NativeVecEnv.start_recording` share (recording itself
+//! `NativeVecEnv.start_recording` uses (recording itself
 //! runs inside the same GIL-free call as the step).
 //! Errors map to `tripod_gym.errors`: `RecordingError` and its subclasses.
 
@@ -24,7 +24,7 @@ pub type RecordingStats = (u64, u64, u64, u64, f64);
 /// `(files, messages, message_bytes, file_bytes, stall_secs)`.
 pub type RecordingSummary = (Vec<String>, u64, u64, u64, f64);
 
-/// The arguments of `start_recording` (the same on `NativeEnv` and `NativeVecEnv`).
+/// The arguments of `NativeVecEnv.start_recording`.
 pub struct RecordingArgs {
     /// The file, or with `shard` the directory of shards.
     pub path: std::path::PathBuf,

@@ -2,7 +2,7 @@
 //!
 //! This crate only converts types (numpy arrays, dicts, exceptions) and releases the GIL
 //! around simulation work; it holds no physics. Its modules mirror `tripod-env`'s one to one:
-//! [`config`], [`env`], [`vec_env`], [`physics`], [`analysis`], [`gait`] and [`policies`] (tripod-policies), [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
+//! [`config`], [`vec_env`] (the single env is a vector of one), [`physics`], [`analysis`], [`gait`] and [`policies`] (tripod-policies), [`datasets`] (tripod-datasets) and [`error`]. No Rust panic reaches Python: every entry
 //! point runs under [`error::guard`], which turns a panic into `tripod_gym.InternalError`.
 
 use pyo3::prelude::*;
@@ -10,7 +10,6 @@ use pyo3::prelude::*;
 pub mod analysis;
 pub mod config;
 pub mod datasets;
-pub mod env;
 pub mod error;
 pub mod gait;
 pub mod physics;
@@ -26,10 +25,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     physics::register(m)?;
     datasets::register(m)?;
     policies::register(m)?;
-    m.add_class::<env::NativeEnv>()?;
     m.add_class::<vec_env::NativeVecEnv>()?;
     m.add_class::<vec_env::VecStepResult>()?;
-    m.add_class::<env::StepResult>()?;
     m.add_class::<gait::NativeGait>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
     Ok(())

@@ -88,6 +88,18 @@ pub struct VecStepResult {
 }
 
 impl NativeVecEnv {
+    /// The state, for a read of env `env` (a `ShapeError` when there is no such env).
+    fn lock_env(&self, py: Python<'_>, env: usize) -> PyResult<std::sync::MutexGuard<'_, Inner>> {
+        if env >= self.num_envs {
+            return Err(raise::<exc::ShapeError>(
+                py,
+                format!("env index {env} out of range for {} envs", self.num_envs),
+                &[],
+            ));
+        }
+        Ok(self.inner.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+
     fn with_inner<T: Send>(
         &self,
         py: Python<'_>,
@@ -270,6 +282,40 @@ impl NativeVecEnv {
                 final_info: any_final.then(|| Self::array2(py, b.final_info, INFO_DIM).unbind()),
             })
         })
+    }
+
+    /// Control steps since env `env`'s last reset.
+    fn elapsed_steps(&self, py: Python<'_>, env: usize) -> PyResult<usize> {
+        let inner = self.lock_env(py, env)?;
+        Ok(inner.vec.env(env).elapsed_steps())
+    }
+
+    /// Env `env`'s task command (walk: forward m/s, lateral m/s, yaw rate rad/s).
+    fn command(&self, py: Python<'_>, env: usize) -> PyResult<[f64; 3]> {
+        let inner = self.lock_env(py, env)?;
+        Ok(inner.vec.env(env).task_state().command)
+    }
+
+    /// Ground truth of env `env`'s state as a dict of floats and lists (None after a physics
+    /// fault): platform pose and velocity, joint angles and velocities.
+    fn ground_truth<'py>(
+        &self,
+        py: Python<'py>,
+        env: usize,
+    ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let inner = self.lock_env(py, env)?;
+        let Some(s) = inner.vec.env(env).state() else {
+            return Ok(None);
+        };
+        let d = pyo3::types::PyDict::new(py);
+        let t = s.world_from_base.translation.vector;
+        let q = s.world_from_base.rotation.coords; // x, y, z, w
+        d.set_item("base_pos_in_world_m", [t.x, t.y, t.z])?;
+        d.set_item("base_quat_in_world_wxyz", [q.w, q.x, q.y, q.z])?;
+        d.set_item("joint_pos_rad", s.joint_pos_rad.to_vec())?;
+        d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
+        d.set_item("time_secs", s.time_secs)?;
+        Ok(Some(d))
     }
 
     /// Starts recording every reset and step to MCAP at `path` (a file; with `shard=True` a

@@ -13,6 +13,7 @@ import gymnasium as gym
 
 from . import _native
 from .config import TASKS, build_config, default_config, field_names
+from . import envs, vector
 from .envs import LiftLegEnv, StandEnv, TripodEnv, WalkEnv
 from . import errors as _errors
 from .errors import *  # noqa: F403 (every error class, listed in errors.__all__)
@@ -45,10 +46,14 @@ def register_envs() -> None:
     for env_id, task in ENV_IDS.items():
         if env_id in gym.registry:
             continue
+        # A task with a named class and vector entry point uses them; any other task of the
+        # Rust registry gets the generic ones, so a new task needs no Python change.
+        named = hasattr(envs, _CLASSES[task]) and hasattr(vector, _VECTOR[task])
         gym.register(
             id=env_id,
-            entry_point=f"tripod_gym.envs:{_CLASSES[task]}",
-            vector_entry_point=f"tripod_gym.vector:{_VECTOR[task]}",
+            entry_point=f"tripod_gym.envs:{_CLASSES[task] if named else 'TripodEnv'}",
+            vector_entry_point=f"tripod_gym.vector:{_VECTOR[task] if named else 'TripodVectorEnv'}",
+            kwargs={} if named else {"task": task},
             # The env truncates itself at task.max_episode_steps (reported in its info), so no
             # TimeLimit wrapper; gymnasium.make(..., max_episode_steps=N) still adds one.
             max_episode_steps=None,

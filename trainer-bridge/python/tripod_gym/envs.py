@@ -177,7 +177,9 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._setup(toml_text)
 
     def _setup(self, config_toml: str) -> None:
-        self._native = _native.NativeEnv(config_toml)
+        # The single env is the core's vector env with one world and no autoreset: one path
+        # through the bindings, the recorder and replay for both.
+        self._native = _native.NativeVecEnv(config_toml, 1, "disabled", 1)
         self.config_toml: str = self._native.config_toml
         self.config: dict[str, Any] = tomllib.loads(self.config_toml)
         self.task: str = self.config["task"]["kind"]
@@ -201,28 +203,26 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             seed = check_seed(seed)
         super().reset(seed=seed)
         # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
-        (native_seed,) = self._seeding.resolve([seed], np.ones(1, np.bool_), self.np_random)
-        self._seeding.seeded[:] = True
-        obs, diag = self._native.reset(native_seed)
-        return obs, self._info([0.0] * len(self.reward_terms), diag, False)
+        obs, diag = self._seeding.reset(self._native, [seed], np.ones(1, np.bool_), self.np_random)
+        return obs[0], self._info([0.0] * len(self.reward_terms), diag[0], False)
 
     def step(
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         act = as_action(action, (NUM_JOINTS,))
-        r = self._native.step(act)
-        return (r.observation, float(r.reward), r.terminated, r.truncated,
-                self._info(r.reward_terms, r.info, r.physics_fault))
+        r = self._native.step(act.reshape(1, NUM_JOINTS))
+        return (r.observations[0], float(r.rewards[0]), bool(r.terminated[0]), bool(r.truncated[0]),
+                self._info(r.reward_terms[0], r.info[0], bool(r.physics_fault[0])))
 
     def ground_truth(self) -> dict[str, Any] | None:
         """The simulated state (platform pose, joint angles and velocities), or None after a
         physics fault. Privileged: for logging and tests, not for policies."""
-        return self._native.ground_truth()
+        return self._native.ground_truth(0)
 
     @property
     def command(self) -> tuple[float, float, float]:
         """This episode's walk command: forward (m/s), lateral (m/s), yaw rate (rad/s)."""
-        c = self._native.command
+        c = self._native.command(0)
         return (c[0], c[1], c[2])
 
     def close(self) -> None:

@@ -1,0 +1,145 @@
+//! [`Recorder`]: turns a [`VecEnv`]'s resets and steps into MCAP messages.
+//!
+//! Call [`Recorder::record_reset`] after every `VecEnv::reset`/`reset_masked` and
+//! [`Recorder::record_step`] after every `VecEnv::step`, with the same arguments. The recorder
+//! reads everything else (observations, rewards, terms, flags, link poses) from the env.
+//! [`EnvRecorder`] does the same for one [`TripodEnv`] (a gymnasium `Env`): its recordings
+//! are those of a batch of one without autoreset, so every reader and replay takes them.
+
+use std::collections::BTreeMap;
+
+use foxglove::messages::{
+    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, Log, Pose,
+    Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+};
+use nalgebra::Isometry3;
+use prost::Message;
+use tripod_env::env::INFO_DIM;
+use tripod_env::robot::{LINK_NAMES, NUM_LEGS};
+use tripod_env::vec_env::VecBuffers;
+use tripod_env::{AutoresetMode, Seeds, StepOutcome, TripodEnv, VecEnv, JOINT_NAMES, NUM_JOINTS};
+
+use crate::error::{Error, Result};
+use crate::schema::{self, bools_to_bytes, to_bytes, EpisodeEnd, EpisodeStart, VecStep};
+use crate::writer::{ChannelId, RolloutWriter, SchemaDef, WriteStats, WriteSummary};
+
+mod channels;
+mod convert;
+mod episodes;
+mod single;
+
+pub use channels::RecorderOptions;
+pub use single::EnvRecorder;
+
+// The parts see each other through `use super::*`.
+#[allow(unused_imports)]
+use channels::*;
+#[allow(unused_imports)]
+use convert::*;
+#[allow(unused_imports)]
+use episodes::*;
+#[allow(unused_imports)]
+use single::*;
+
+/// What a [`Recorder`] reads: a batch of envs and the buffers of its last reset or step.
+/// [`VecEnv`] is one; [`EnvRecorder`] presents a single [`TripodEnv`] as a batch of one.
+pub trait RecordSource {
+    /// Envs in the batch.
+    fn num_envs(&self) -> usize;
+    /// Observation length.
+    fn observation_dim(&self) -> usize;
+    /// Reward term names.
+    fn reward_terms(&self) -> &'static [&'static str];
+    /// How episodes restart.
+    fn autoreset_mode(&self) -> AutoresetMode;
+    /// The outputs of the last reset or step.
+    fn buffers(&self) -> &VecBuffers;
+    /// Env `i`.
+    fn env(&self, i: usize) -> &TripodEnv;
+}
+
+impl RecordSource for VecEnv {
+    fn num_envs(&self) -> usize {
+        VecEnv::num_envs(self)
+    }
+    fn observation_dim(&self) -> usize {
+        VecEnv::observation_dim(self)
+    }
+    fn reward_terms(&self) -> &'static [&'static str] {
+        VecEnv::reward_terms(self)
+    }
+    fn autoreset_mode(&self) -> AutoresetMode {
+        VecEnv::autoreset_mode(self)
+    }
+    fn buffers(&self) -> &VecBuffers {
+        VecEnv::buffers(self)
+    }
+    fn env(&self, i: usize) -> &TripodEnv {
+        VecEnv::env(self, i)
+    }
+}
+
+/// Records a [`VecEnv`]'s rollouts (see the module docs).
+pub struct Recorder {
+    writer: RolloutWriter,
+    options: RecorderOptions,
+    step_channel: ChannelId,
+    start_channel: ChannelId,
+    end_channel: ChannelId,
+    log_channel: ChannelId,
+    heavy: Vec<Heavy>,
+    num_envs: usize,
+    obs_dim: usize,
+    num_terms: usize,
+    dt_ns: u64,
+    step: u64,
+    next_episode_id: u64,
+    episode_ids: Vec<u64>,
+    /// An episode is in progress (started and not ended) in this env.
+    running: Vec<bool>,
+    lengths: Vec<u32>,
+    returns: Vec<f64>,
+    episodes_completed: u64,
+    episodes_in_shard: u64,
+}
+
+impl Recorder {
+    fn check_envs(&self, vec: &impl RecordSource) -> Result<()> {
+        if vec.num_envs() != self.num_envs || vec.observation_dim() != self.obs_dim {
+            return Err(Error::Invalid {
+                name: "vec env",
+                value: format!("{} envs x {} obs", vec.num_envs(), vec.observation_dim()),
+                reason: format!(
+                    "the recorder was made for {} envs x {} obs",
+                    self.num_envs, self.obs_dim
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn log_time(&self) -> u64 {
+        self.step * self.dt_ns
+    }
+
+    /// Episodes ended so far.
+    pub fn episodes_completed(&self) -> u64 {
+        self.episodes_completed
+    }
+
+    /// Vector steps recorded so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// The writer's counters.
+    pub fn stats(&self) -> WriteStats {
+        self.writer.stats()
+    }
+
+    /// Finishes the files (episodes still running are left without an end and are not part of
+    /// the dataset).
+    pub fn finish(self) -> Result<WriteSummary> {
+        self.writer.finish()
+    }
+}
