@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList};
 use tripod_env::physics::reduced::dynamics::{MassFactor, VecV, NV};
 use tripod_env::physics::reduced::tree_model;
 use tripod_env::physics::PhysicsParams;
-use tripod_env::robot::{LINK_NAMES, NUM_LINKS};
+use tripod_env::robot::LINK_NAMES;
 use tripod_env::NUM_JOINTS;
 
 use crate::analysis::vec_of;
@@ -27,10 +27,10 @@ fn reduced_model<'py>(py: Python<'py>, config_toml: &str) -> PyResult<Bound<'py,
     guard(py, || {
         let tree = tree_model(&params_of(py, config_toml)?);
         let bodies = PyList::empty(py);
-        for link in 0..NUM_LINKS {
+        for (link, name) in LINK_NAMES.iter().enumerate() {
             let d = PyDict::new(py);
             let inertia = &tree.inertia[link];
-            d.set_item("name", LINK_NAMES[link])?;
+            d.set_item("name", *name)?;
             d.set_item("mass_kg", inertia.mass_kg)?;
             let com = inertia.first_moment_kg_m / inertia.mass_kg;
             d.set_item("com_m", PyArray1::from_slice(py, com.as_slice()))?;

@@ -157,7 +157,7 @@ impl NativePolicy {
     /// names, control period), as a dict.
     #[getter]
     fn contract<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        pythonize::pythonize(py, &self.contract).map_err(|e| PyErr::from(e))
+        pythonize::pythonize(py, &self.contract).map_err(PyErr::from)
     }
 
     /// A learned policy's file metadata (key, value), else None.

@@ -507,13 +507,15 @@ pub(crate) mod test_support {
 
     /// A tilted, moving state with distinct values everywhere a term reads.
     pub fn state() -> RobotState {
-        let mut s = RobotState::default();
-        s.world_from_base = Isometry3::from_parts(
-            Translation3::new(0.1, -0.2, 0.27),
-            UnitQuaternion::from_euler_angles(0.1, -0.05, 0.8),
-        );
-        s.base_linvel_in_world_m_per_s = Vector3::new(0.12, -0.03, 0.01);
-        s.base_angvel_in_world_rad_per_s = Vector3::new(0.02, 0.01, 0.15);
+        let mut s = RobotState {
+            world_from_base: Isometry3::from_parts(
+                Translation3::new(0.1, -0.2, 0.27),
+                UnitQuaternion::from_euler_angles(0.1, -0.05, 0.8),
+            ),
+            base_linvel_in_world_m_per_s: Vector3::new(0.12, -0.03, 0.01),
+            base_angvel_in_world_rad_per_s: Vector3::new(0.02, 0.01, 0.15),
+            ..RobotState::default()
+        };
         s.foot_pos_in_world_m[2] = Vector3::new(0.0, 0.0, 0.045);
         s
     }

@@ -498,7 +498,7 @@ impl ReducedBackend {
                     RowKind::Tangent { normal_row }
                 };
                 let target = if axis == 2 { b } else { 0.0 };
-                problem.r[n] = target - rows[n].dot(&*v_free);
+                problem.r[n] = target - rows[n].dot(v_free);
                 row_point[n] = p;
                 row_axis[n] = axis;
                 n += 1;
@@ -633,7 +633,7 @@ impl ReducedBackend {
                 }
             }
         }
-        let v_pos = if any_contact {
+        if any_contact {
             pseudo.n = m;
             for a in 0..m {
                 for b in 0..m {
@@ -648,9 +648,7 @@ impl ReducedBackend {
             v_new + factor.solve(&shift)
         } else {
             *v_new
-        };
-
-        v_pos
+        }
     }
 
     /// The second half drift at `v_pos`, the new velocity `v_new`, and the state read-out.
