@@ -75,11 +75,11 @@ enum Command {
         /// Base seed: env i starts from seed + i.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Start a new shard after this many episodes.
-        #[arg(long)]
+        /// Start a new shard after this many episodes (>= 1).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         shard_episodes: Option<u64>,
-        /// Start a new shard after this many MB of messages (uncompressed).
-        #[arg(long)]
+        /// Start a new shard after this many MB of messages, uncompressed (>= 1).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         shard_mb: Option<u64>,
         /// Envs that get the 3D and joint channels (comma-separated; empty for none).
         #[arg(long, default_value = "0", value_delimiter = ',')]

@@ -168,3 +168,42 @@ def test_every_error_class_the_docs_name_is_exported() -> None:
     assert named <= defined, named - defined
     missing = {n for n in defined if not hasattr(tripod_gym, n)}
     assert not missing, f"tripod_gym does not export {sorted(missing)}"
+
+
+def _cli(*args: str, cwd: object = None) -> "subprocess.CompletedProcess[str]":
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "tripod_gym", *args], capture_output=True,
+                          text=True, timeout=300, cwd=cwd)
+
+
+@pytest.mark.parametrize("flag", ["--shard-episodes", "--shard-mb"])
+def test_zero_shard_limits_are_refused(tmp_path, flag: str) -> None:
+    # Zero used to start a new shard at every vector step.
+    out = tmp_path / "d"
+    r = _cli("rollout", "--policy", "zero", "--envs", "2", "--episodes", "2",
+             "--max-episode-steps", "5", "--out", str(out), flag, "0")
+    assert r.returncode == 2, r.stderr
+    assert flag in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+    for kw in ({"shard_max_mb": 0}, {"shard_max_episodes": 0}):
+        venv = tripod_gym.TripodVectorEnv(2, task="stand")
+        with pytest.raises(errors.ConfigError, match="shard_max"):
+            venv.start_recording(tmp_path / "s", shard=True, **kw)
+        assert not (tmp_path / "s").exists() and not venv.recording
+
+
+def test_a_zero_training_budget_is_refused_before_training(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    r = _cli("train", "--task", "stand", "--timesteps", "0", "--out", str(tmp_path / "runs"),
+             cwd=tmp_path)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "--timesteps" in r.stderr and "must be >= 1" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
+
+
+def test_a_negative_episode_id_is_a_usage_error(tmp_path) -> None:
+    r = _cli("replay", str(tmp_path / "x.mcap"), "--episode", "-1")
+    assert r.returncode == 2 and "episode ids are >= 0" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "OverflowError" not in r.stderr

@@ -406,3 +406,29 @@ fn a_killed_writers_file_is_recovered_losing_at_most_the_last_chunk() {
     assert!(recover(&good, &same).unwrap().input_was_complete);
     assert_eq!(read_recording(&same).unwrap().episodes, full.episodes);
 }
+
+#[test]
+fn zero_shard_limits_are_refused_before_any_file() {
+    // Zero would start a new shard at every message or vector step.
+    let dir = tempfile::tempdir().unwrap();
+    let shards = dir.path().join("shards");
+    let e = WriterOptions::new()
+        .shard_max_bytes(Some(0))
+        .create_shards(&shards, "rollout")
+        .err()
+        .expect("a zero size limit is refused");
+    assert!(e.to_string().contains("shard_max_bytes"), "{e}");
+    assert!(!shards.exists(), "nothing is created");
+    let vec = VecEnv::new(EnvConfig::default(), 2, Some(1), AutoresetMode::NextStep).unwrap();
+    let writer = WriterOptions::new()
+        .create(dir.path().join("r.mcap"))
+        .unwrap();
+    let e = Recorder::new(
+        writer,
+        &vec,
+        RecorderOptions::new().shard_max_episodes(Some(0)),
+    )
+    .err()
+    .expect("a zero episode limit is refused");
+    assert!(e.to_string().contains("shard_max_episodes"), "{e}");
+}

@@ -54,6 +54,14 @@ impl RecorderOptions {
     /// Checks the options against a batch of `num_envs` envs (every heavy env exists), as
     /// [`Recorder::new`] does: call it before creating the file to fail without one.
     pub fn check(&self, num_envs: usize) -> Result<()> {
+        if self.shard_max_episodes == Some(0) {
+            // Zero would start a new shard at every vector step.
+            return Err(Error::Invalid {
+                name: "shard_max_episodes",
+                value: "0".into(),
+                reason: "must be >= 1 (absent: no episode limit)".into(),
+            });
+        }
         match self.heavy_envs.iter().find(|&&i| i >= num_envs) {
             Some(&i) => Err(Error::Invalid {
                 name: "heavy_envs",

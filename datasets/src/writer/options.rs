@@ -138,12 +138,14 @@ impl WriterOptions {
     /// Creates one file at `path`. The file is created and its header written here, so an
     /// unwritable path or a full disk is an error before any simulation work.
     pub fn create(self, path: impl AsRef<Path>) -> Result<RolloutWriter> {
+        self.validate()?;
         RolloutWriter::start(self, Destination::File(path.as_ref().to_path_buf()))
     }
 
     /// Creates `dir/{stem}-00000.mcap` and the shards after it (see
     /// [`WriterOptions::shard_max_bytes`] and [`RolloutWriter::rotate`]). Makes `dir`.
     pub fn create_shards(self, dir: impl AsRef<Path>, stem: &str) -> Result<RolloutWriter> {
+        self.validate()?; // before the directory is made
         let dir = dir.as_ref().to_path_buf();
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "creating directory", e))?;
         RolloutWriter::start(
@@ -157,6 +159,14 @@ impl WriterOptions {
 
     pub(super) fn validate(&self) -> Result<()> {
         validate_level(self.compression)?;
+        if self.shard_max_bytes == Some(0) {
+            // Zero would start a new shard at every message.
+            return Err(Error::Invalid {
+                name: "shard_max_bytes",
+                value: "0".into(),
+                reason: "must be >= 1 (absent: no size limit)".into(),
+            });
+        }
         if self.queue_capacity == 0 {
             return Err(Error::Invalid {
                 name: "queue_capacity",

@@ -13,10 +13,20 @@ from pathlib import Path
 from .datasets import replay
 
 
+def _episode_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= value < 2**64:
+        raise argparse.ArgumentTypeError(f"episode ids are >= 0, got {value}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m tripod_gym replay", description=__doc__)
     p.add_argument("path", type=Path, help="a recording: file or directory of shards")
-    p.add_argument("--episode", type=int, required=True, help="episode id")
+    p.add_argument("--episode", type=_episode_id, required=True, help="episode id (>= 0)")
     p.add_argument("--out", type=Path, default=None, help="also record the replay here")
     a = p.parse_args(argv)
     r = replay(a.path, a.episode, a.out)

@@ -119,7 +119,7 @@ def train(args: argparse.Namespace) -> Path:
     hp = load_hyperparams(args.algo, env_id)
     n_envs = int(args.n_envs or hp.pop("n_envs", 8))
     hp.pop("n_envs", None)
-    budget = int(args.timesteps or hp.pop("n_timesteps"))
+    budget = int(args.timesteps if args.timesteps is not None else hp.pop("n_timesteps"))
     hp.pop("n_timesteps", None)
     normalize = _eval_kwargs(hp.pop("normalize", False))
     norm_kwargs = normalize if isinstance(normalize, dict) else ({} if normalize else None)
@@ -203,11 +203,23 @@ def train(args: argparse.Namespace) -> Path:
     return run
 
 
+def _budget(text: str) -> float:
+    """A training budget: a number of env steps >= 1 (``1e6`` is accepted). Zero used to
+    fall through to the hyperparameter file's default and train for minutes."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value >= 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 env step, got {text}")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", choices=sorted(TASK_IDS), default="stand")
     p.add_argument("--algo", choices=ALGOS, default="ppo")
-    p.add_argument("--timesteps", type=float, default=None,
-                   help="training budget in env steps (default: the hyperparameter file's)")
+    p.add_argument("--timesteps", type=_budget, default=None,
+                   help="training budget in env steps, >= 1 (default: the hyperparameter file's)")
     p.add_argument("--n-envs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None, help="env config TOML file")
