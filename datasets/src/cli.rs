@@ -137,7 +137,7 @@ where
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("tripod: error: {e:#}");
+            eprintln!("tripod: error: {}", error_text(&e));
             1
         }
     }
@@ -388,4 +388,18 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
         return Ok(130);
     }
     Ok(0)
+}
+
+/// The error and its causes on one line, each cause once: our errors already print their
+/// source (an OS error, say), which anyhow's chain would repeat.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
 }

@@ -88,7 +88,7 @@ pub fn recording_files(path: impl AsRef<Path>) -> Result<Vec<PathBuf>> {
         Err(Error::io(
             path,
             "opening",
-            std::io::Error::from(std::io::ErrorKind::NotFound),
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
         ))
     }
 }

@@ -207,3 +207,31 @@ def test_a_negative_episode_id_is_a_usage_error(tmp_path) -> None:
     r = _cli("replay", str(tmp_path / "x.mcap"), "--episode", "-1")
     assert r.returncode == 2 and "episode ids are >= 0" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and "OverflowError" not in r.stderr
+
+
+def test_cli_errors_are_one_line_and_debug_shows_the_traceback(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    runs = tmp_path / "runs"
+    r = _cli("train", "--task", "stand", "--set", "foo", "--out", str(runs), cwd=tmp_path)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "python -m tripod_gym train: error: --set 'foo': expected KEY=VALUE, e.g. --set "
+        "task_max_episode_steps=500"]
+    assert not runs.exists(), "a refused train leaves no run folder"
+    r = _cli("train", "--task", "stand", "--set", "no_such_key=1", "--out", str(runs), cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "no_such_key" in r.stderr
+    assert not runs.exists()
+    r = _cli("train", "--debug", "--task", "stand", "--set", "foo", "--out", str(runs), cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" in r.stderr and "ConfigError" in r.stderr
+
+
+def test_os_errors_are_reported_once(tmp_path, tripod_bin) -> None:
+    import subprocess
+
+    missing = tmp_path / "missing.toml"
+    r = subprocess.run([str(tripod_bin), "rollout", "--config", str(missing), "--envs", "1",
+                        "--episodes", "1", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0
+    assert r.stderr.count("os error 2") == 1, r.stderr

@@ -1,6 +1,8 @@
 """Command line: ``python -m tripod_gym VERB ...`` (``--help`` on each). Each verb runs with
 the base package plus the extra named beside it (``pip install 'tripod-gym[train]'``); a
-missing one is a one-line error that names it."""
+missing one is a one-line error that names it. A :class:`tripod_gym.TripodError` (bad
+input, a damaged file, a mismatched policy) is printed as one line, as the ``tripod``
+binary prints its errors, with exit status 1; ``--debug`` shows the traceback instead."""
 
 from __future__ import annotations
 
@@ -23,15 +25,24 @@ COMMANDS = {
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print(f"usage: python -m tripod_gym {{{','.join(COMMANDS)}}} [--help]\n")
+        print(f"usage: python -m tripod_gym {{{','.join(COMMANDS)}}} [--help] [--debug]\n")
         for name, (_, extra, what) in COMMANDS.items():
             needs = f" [{extra}]" if extra else ""
             print(f"  {name:<9} {what}{needs}")
         sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
     cmd, rest = argv[0], argv[1:]
+    debug = "--debug" in rest
+    rest = [a for a in rest if a != "--debug"]
     module, extra, _ = COMMANDS[cmd]
+    from .errors import TripodError
+
     try:
         importlib.import_module(f"tripod_gym.{module}").main(rest)
+    except TripodError as e:
+        if debug:
+            raise
+        print(f"python -m tripod_gym {cmd}: error: {e}", file=sys.stderr)
+        sys.exit(1)
     except ModuleNotFoundError as e:
         if e.name is None or e.name.split(".")[0] in ("tripod_gym", "_native"):
             raise

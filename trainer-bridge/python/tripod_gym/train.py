@@ -28,6 +28,7 @@ import numpy as np
 
 from . import ENV_IDS
 from .config import build_config
+from .errors import ConfigError
 
 ALGOS = ("ppo", "sac")
 TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
@@ -127,12 +128,18 @@ def train(args: argparse.Namespace) -> Path:
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"])
 
+    # The config is checked before the run folder exists: a bad --set or --config leaves
+    # nothing behind.
+    bad = [kv for kv in args.set or [] if "=" not in kv or not kv.split("=", 1)[0].strip()]
+    if bad:
+        raise ConfigError(f"--set {bad[0]!r}: expected KEY=VALUE, e.g. --set task_max_episode_steps=500",
+                          field="--set")
+    overrides = dict(kv.split("=", 1) for kv in args.set or [])
+    parsed = {k.strip(): _parse_value(v) for k, v in overrides.items()}
+    config_toml = build_config(args.task, args.config, **parsed)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run = Path(args.out) / f"{args.task}-{args.algo}-{stamp}" if args.run_dir is None else Path(args.run_dir)
     run.mkdir(parents=True, exist_ok=True)
-    overrides = dict(kv.split("=", 1) for kv in args.set or [])
-    parsed = {k: _parse_value(v) for k, v in overrides.items()}
-    config_toml = build_config(args.task, args.config, **parsed)
     (run / "config.toml").write_text(config_toml)
     used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,
             "seed": args.seed, "policy": policy, "normalize": normalize,
