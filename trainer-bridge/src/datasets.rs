@@ -316,6 +316,15 @@ impl EpisodeReader {
         })
     }
 
+    /// The first file's `(reward_terms, info_fields)`, which every later file matches (None
+    /// before a file was read).
+    #[getter]
+    fn layout(&self) -> Option<(Vec<String>, Vec<String>)> {
+        self.inner
+            .info()
+            .map(|(i, _)| (i.reward_terms.clone(), i.info_fields.clone()))
+    }
+
     /// Episodes begun and not ended in the files read so far.
     #[getter]
     fn incomplete_episodes(&self) -> usize {

@@ -191,19 +191,20 @@ def load_episodes(path: str | Path | Iterable[str | Path]) -> Iterator[Episode]:
     else:
         files = [Path(p) for p in path]
     reader = _native.EpisodeReader()
-    info: dict[str, Any] | None = None
     for p in files:
-        if info is None:
-            info = read_info(p)  # the reader checks that every later file matches it
-        for e in reader.read_file(str(p)):
-            yield _episode(e, info, p)
+        # The reader checks each file's version and metadata, and that it matches the first.
+        episodes = reader.read_file(str(p))
+        layout = reader.layout
+        assert layout is not None, "set by the first file read"
+        terms, fields = layout
+        for e in episodes:
+            yield _episode(e, terms, fields, p)
 
 
-def _episode(e: dict[str, Any], info: dict[str, Any], p: Path) -> Episode:
+def _episode(e: dict[str, Any], terms: list[str], fields: list[str], p: Path) -> Episode:
     """An :class:`Episode` from the Rust reader's arrays (moved, not copied); the per-field
     info arrays are rows of one (fields, T + 1) array, each contiguous."""
     t = int(e["rewards"].shape[0])
-    terms, fields = info["reward_terms"], info["info_fields"]
     diag = np.ascontiguousarray(e["infos"].T)
     term_rows = np.zeros((len(terms), t + 1), np.float32)
     term_rows[:, 1:] = e["reward_terms"].T

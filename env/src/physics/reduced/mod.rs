@@ -372,8 +372,10 @@ impl ReducedBackend {
 }
 
 impl ReducedBackend {
-    /// Moves positions by `half` a step at velocity `v`, and updates the kinematics there.
-    fn drift(&mut self, v: &VecV, half: f64) {
+    /// Moves positions by `half` a step at the current velocity, and updates the kinematics
+    /// (positions and velocities) there.
+    fn drift(&mut self, half: f64) {
+        let v = &self.v;
         let lin = Vector3::new(v[0], v[1], v[2]);
         let ang = Vector3::new(v[3], v[4], v[5]);
         self.world_from_base = integrate_base(&self.world_from_base, &lin, &ang, half);
@@ -688,9 +690,7 @@ impl PhysicsBackend for ReducedBackend {
     /// the constraint rows and their Delassus matrix, the velocity solve, the position pass,
     /// and the second half drift with the state read-out.
     fn step(&mut self, drive: &JointDrive, base_impulse_ns: Option<Vector3<f64>>) {
-        let half = 0.5 * self.dt;
-        let v = self.v;
-        self.drift(&v, half);
+        self.drift(0.5 * self.dt);
         let Some((factor, v_free)) = self.free_velocity(drive, base_impulse_ns) else {
             self.blow_up();
             return;
