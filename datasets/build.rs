@@ -1,15 +1,17 @@
 //! Compiles `proto/tripod_gym/rollout.proto`, the one statement of the recording's messages,
-//! into their Rust types and into the descriptor set every file embeds as its schema.
+//! and `robot.proto` (what a deployed run adds) into their Rust types and into the
+//! descriptor sets the files embed as their schemas (one per .proto file).
 
 use std::path::PathBuf;
 
 use prost::Message;
 
 fn main() {
-    let proto = "tripod_gym/rollout.proto";
-    println!("cargo:rerun-if-changed=proto/{proto}");
-    let files =
-        protox::compile([proto], ["proto"]).expect("proto/tripod_gym/rollout.proto compiles");
+    let protos = ["tripod_gym/rollout.proto", "tripod_gym/robot.proto"];
+    for proto in protos {
+        println!("cargo:rerun-if-changed=proto/{proto}");
+    }
+    let files = protox::compile(protos, ["proto"]).expect("proto/tripod_gym/*.proto compile");
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     // The embedded schema carries no comments and no JSON names: readers need neither, and
     // it stays byte-identical to what format version 1 has always embedded.
@@ -22,7 +24,15 @@ fn main() {
             }
         }
     }
-    std::fs::write(out.join("rollout.fds"), embedded.encode_to_vec()).expect("OUT_DIR is writable");
+    for proto in protos {
+        let mut one = embedded.clone();
+        one.file.retain(|f| f.name() == proto);
+        let stem = proto
+            .trim_start_matches("tripod_gym/")
+            .trim_end_matches(".proto");
+        std::fs::write(out.join(format!("{stem}.fds")), one.encode_to_vec())
+            .expect("OUT_DIR is writable");
+    }
     prost_build::Config::new()
         .compile_fds(files)
         .expect("prost-build generates the message types");

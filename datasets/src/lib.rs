@@ -10,7 +10,6 @@
 //! - [`reader`]: episodes back as arrays, over one file or many shards;
 //! - [`replay`]: re-simulation of a recorded episode, compared bit for bit;
 //! - [`recover`](mod@recover): what a killed writer left, rebuilt into a complete file;
-//! - [`cli`]: the `tripod` command line (also run by `python -m tripod_gym rollout`).
 //!
 //! ## Channels (format version 1)
 //!
@@ -35,7 +34,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-pub mod cli;
 pub mod error;
 pub mod reader;
 pub mod recorder;

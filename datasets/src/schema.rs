@@ -59,6 +59,14 @@ pub fn file_descriptor_set() -> &'static [u8] {
     include_bytes!(concat!(env!("OUT_DIR"), "/rollout.fds"))
 }
 
+/// The descriptor set of `robot.proto` (the deployed run's [`RobotCycle`]).
+pub fn robot_descriptor_set() -> &'static [u8] {
+    include_bytes!(concat!(env!("OUT_DIR"), "/robot.fds"))
+}
+
+/// Topic of [`RobotCycle`]: one message per runtime cycle of a deployed run.
+pub const TOPIC_ROBOT_CYCLE: &str = "/robot/cycle";
+
 /// Fully qualified schema name of one of the messages above, e.g. `tripod_gym.VecStep`.
 pub fn schema_name(message: &str) -> String {
     format!("{PACKAGE}.{message}")

@@ -458,18 +458,83 @@ impl TripodEnv {
         if !self.episode_running || self.physics.is_none() {
             return Err(Error::NeedsReset { env_index: 0 });
         }
+        let command = ActionMap::of(&self.episode.config).commands(action);
+        Ok(self.advance(&command, action, None, obs_out, reward_terms_out))
+    }
+
+    /// Advances one control step with each joint's motor command given directly, as the
+    /// hardware-in-the-loop robot does with its servos' goals (`MotorCommand::Torque(0.0)`
+    /// for a servo with torque off), plus an optional push of the platform (a momentum
+    /// change, N s). The observation's last-action block and the action-rate term see the
+    /// action that targets the same positions ([`ActionMap::action_for_targets`]; zero for
+    /// joints not in position control).
+    pub fn step_motor_commands(
+        &mut self,
+        commands: &[MotorCommand; NUM_JOINTS],
+        push_n_s: Option<[f64; 3]>,
+        obs_out: &mut [f32],
+        reward_terms_out: &mut [f32],
+    ) -> Result<StepOutcome> {
+        if obs_out.len() != self.layout.dim {
+            return Err(Error::BufferSize {
+                name: "observation",
+                expected: self.layout.dim,
+                actual: obs_out.len(),
+            });
+        }
+        if reward_terms_out.len() != self.num_reward_terms {
+            return Err(Error::BufferSize {
+                name: "reward_terms",
+                expected: self.num_reward_terms,
+                actual: reward_terms_out.len(),
+            });
+        }
+        if !self.episode_running || self.physics.is_none() {
+            return Err(Error::NeedsReset { env_index: 0 });
+        }
+        let map = ActionMap::of(&self.episode.config);
+        let mut targets = [0.0; NUM_JOINTS];
+        let mut position = [false; NUM_JOINTS];
+        for (j, c) in commands.iter().enumerate() {
+            if let MotorCommand::Position(q) = c {
+                targets[j] = *q;
+                position[j] = true;
+            } else {
+                targets[j] = map.nominal_rad(j);
+            }
+        }
+        let mut action = map.action_for_targets(&targets);
+        for (a, p) in action.iter_mut().zip(position) {
+            if !p {
+                *a = 0.0;
+            }
+        }
+        let push = push_n_s.map(Vector3::from);
+        Ok(self.advance(commands, &action, push, obs_out, reward_terms_out))
+    }
+
+    /// One control step of `command` (buffers and episode checked by the caller).
+    fn advance(
+        &mut self,
+        command: &[MotorCommand; NUM_JOINTS],
+        action: &[f32; NUM_JOINTS],
+        external_push: Option<Vector3<f64>>,
+        obs_out: &mut [f32],
+        reward_terms_out: &mut [f32],
+    ) -> StepOutcome {
+        let command = *command;
         let cfg = &self.episode.config;
-        let command = ActionMap::of(cfg).commands(action);
         let dt = cfg.sim.physics_dt_secs;
         let decimation = cfg.sim.control_decimation;
-        let mut push = None;
-        let mut physics = self.physics.take().expect("checked above");
+        let mut push = external_push;
+        let mut physics = self.physics.take().expect("checked by the caller");
         if physics.state().time_secs >= self.next_push_secs {
             let dr = &cfg.randomization;
             let angle = self.rng.random_range(0.0..std::f64::consts::TAU);
             let dv = self.rng.random_range(0.0..=dr.push_velocity_m_per_s);
             let mass = cfg.robot.total_mass_kg();
-            push = Some(Vector3::new(angle.cos(), angle.sin(), 0.0) * dv * mass);
+            let random = Vector3::new(angle.cos(), angle.sin(), 0.0) * dv * mass;
+            push = Some(push.map_or(random, |p| p + random));
             self.next_push_secs += dr.push_interval_secs * self.rng.random_range(0.5..1.5);
         }
         let mut energy_j = 0.0;
@@ -559,7 +624,7 @@ impl TripodEnv {
             }
         };
         obs_out.copy_from_slice(&self.obs);
-        Ok(outcome)
+        outcome
     }
 
     /// Torque each motor applied at its joint in the last physics step, N m ([`JOINT_NAMES`]

@@ -290,4 +290,25 @@ impl LoadedSpec {
             None => PolicyBatch::new(&self.spec, cfg, num_envs, default_seed),
         }
     }
+
+    /// The policy for one env or robot made with `cfg` (the robot's runtime): a learned
+    /// policy's contract is checked against `cfg`.
+    pub fn single(&self, cfg: &EnvConfig, default_seed: u64) -> Result<Box<dyn Policy>> {
+        if let Some(model) = &self.model {
+            model.contract().check(cfg)?;
+            return Ok(Box::new(LearnedPolicy {
+                name: model.path().display().to_string(),
+                contract: model.contract().clone(),
+                plan: model.plan(1)?,
+            }));
+        }
+        Ok(match self.spec.clone().with_default_seed(default_seed) {
+            PolicySpec::Zero => Box::new(ZeroPolicy),
+            PolicySpec::Random { seed } => {
+                Box::new(RandomPolicy::new(seed.unwrap_or(default_seed), 0))
+            }
+            PolicySpec::Gait(kind) => Box::new(ScriptedGait::new(cfg, GaitConfig::for_kind(kind))?),
+            PolicySpec::File(_) => unreachable!("a file spec has its model loaded"),
+        })
+    }
 }

@@ -5,7 +5,15 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-const CRATES: [&str; 4] = ["env", "datasets", "policies", "trainer-bridge"];
+// (`cli` has two modules: nothing to check.)
+const CRATES: [&str; 6] = [
+    "env",
+    "datasets",
+    "policies",
+    "driver",
+    "runtime",
+    "trainer-bridge",
+];
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

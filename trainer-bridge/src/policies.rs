@@ -189,7 +189,7 @@ fn policy_names() -> Vec<String> {
 /// its exit status.
 #[pyfunction]
 fn cli_main(py: Python<'_>, argv: Vec<String>) -> i32 {
-    py.detach(|| tripod_datasets::cli::main(argv))
+    py.detach(|| tripod_cli::main(argv))
 }
 
 /// Registers the functions (the class is added by the module).

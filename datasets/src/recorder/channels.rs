@@ -123,8 +123,14 @@ impl Recorder {
                     .add_side_channel(&schema::topic_foot_forces(env), ours("FootForces"))?,
             });
         }
-        let env0 = vec.env(0);
-        let cfg = env0.config();
+        if !options.heavy_envs.is_empty() && vec.env(0).is_none() {
+            return Err(Error::Invalid {
+                name: "heavy envs",
+                value: format!("{:?}", options.heavy_envs),
+                reason: "nothing is simulated to draw (a robot's run)".into(),
+            });
+        }
+        let cfg = vec.config();
         let info = crate::RecordingInfo {
             format_version: schema::FORMAT_VERSION,
             tripod_gym_version: env!("CARGO_PKG_VERSION").to_string(),

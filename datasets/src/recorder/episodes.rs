@@ -25,14 +25,14 @@ impl Recorder {
             };
             let obs = &vec.buffers().observations[i * self.obs_dim..(i + 1) * self.obs_dim];
             let info = &vec.buffers().info[i * INFO_DIM..(i + 1) * INFO_DIM];
-            self.start_episode(vec.env(i), i, seed, obs, info)?;
+            self.start_episode(vec, i, seed, obs, info)?;
         }
         Ok(())
     }
 
     pub(super) fn start_episode(
         &mut self,
-        env: &TripodEnv,
+        vec: &impl RecordSource,
         i: usize,
         seed: Option<u64>,
         obs: &[f32],
@@ -44,7 +44,7 @@ impl Recorder {
         self.running[i] = true;
         self.lengths[i] = 0;
         self.returns[i] = 0.0;
-        let rng = env.episode_rng_state();
+        let rng = vec.rng_state(i);
         let msg = EpisodeStart {
             episode_id: id,
             env_index: i as u32,
@@ -61,7 +61,7 @@ impl Recorder {
         let t = self.log_time();
         self.writer
             .write(self.start_channel, t, msg.encode_to_vec())?;
-        if let Some(h) = self.heavy.iter().position(|h| h.env == i) {
+        if let (Some(h), Some(env)) = (self.heavy.iter().position(|h| h.env == i), vec.env(i)) {
             let scene = scene_of(env, i, t);
             self.writer
                 .write(self.heavy[h].scene, t, scene.encode_to_vec())?;
@@ -135,8 +135,8 @@ impl Recorder {
         }
         for h in 0..self.heavy.len() {
             let i = self.heavy[h].env;
-            if transition[i] && !b.reset_in_step[i] {
-                self.write_heavy(vec.env(i), h, t)?;
+            if let (true, false, Some(env)) = (transition[i], b.reset_in_step[i], vec.env(i)) {
+                self.write_heavy(env, h, t)?;
             }
         }
         // Resets within this step: next-step rows, and same-step ends (already closed above).
@@ -144,7 +144,7 @@ impl Recorder {
             if b.reset_in_step[i] {
                 let obs = &b.observations[i * d..(i + 1) * d];
                 let info = &b.info[i * INFO_DIM..(i + 1) * INFO_DIM];
-                self.start_episode(vec.env(i), i, None, obs, info)?;
+                self.start_episode(vec, i, None, obs, info)?;
             }
         }
         if self

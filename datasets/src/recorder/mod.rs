@@ -17,7 +17,10 @@ use prost::Message;
 use tripod_env::env::INFO_DIM;
 use tripod_env::robot::{LINK_NAMES, NUM_LEGS};
 use tripod_env::vec_env::VecBuffers;
-use tripod_env::{AutoresetMode, Seeds, StepOutcome, TripodEnv, VecEnv, JOINT_NAMES, NUM_JOINTS};
+use tripod_env::{
+    AutoresetMode, EnvConfig, RngState, Seeds, StepOutcome, TripodEnv, VecEnv, JOINT_NAMES,
+    NUM_JOINTS,
+};
 
 use crate::error::{Error, Result};
 use crate::schema::{self, bools_to_bytes, to_bytes, EpisodeEnd, EpisodeStart, VecStep};
@@ -54,8 +57,13 @@ pub trait RecordSource {
     fn autoreset_mode(&self) -> AutoresetMode;
     /// The outputs of the last reset or step.
     fn buffers(&self) -> &VecBuffers;
-    /// Env `i`.
-    fn env(&self, i: usize) -> &TripodEnv;
+    /// The config every env was made with.
+    fn config(&self) -> &EnvConfig;
+    /// Env `i`'s generator state at its last reset (all zeros where nothing is simulated:
+    /// a robot).
+    fn rng_state(&self, i: usize) -> RngState;
+    /// Env `i`, where it is simulated (the heavy channels draw its state; a robot has none).
+    fn env(&self, i: usize) -> Option<&TripodEnv>;
 }
 
 impl RecordSource for VecEnv {
@@ -74,8 +82,14 @@ impl RecordSource for VecEnv {
     fn buffers(&self) -> &VecBuffers {
         VecEnv::buffers(self)
     }
-    fn env(&self, i: usize) -> &TripodEnv {
-        VecEnv::env(self, i)
+    fn config(&self) -> &EnvConfig {
+        VecEnv::env(self, 0).config()
+    }
+    fn rng_state(&self, i: usize) -> RngState {
+        VecEnv::env(self, i).episode_rng_state()
+    }
+    fn env(&self, i: usize) -> Option<&TripodEnv> {
+        Some(VecEnv::env(self, i))
     }
 }
 
@@ -120,6 +134,11 @@ impl Recorder {
 
     fn log_time(&self) -> u64 {
         self.step * self.dt_ns
+    }
+
+    /// The writer, for channels beside the rollout's (a deployed run's `/robot/cycle`).
+    pub fn writer_mut(&mut self) -> &mut RolloutWriter {
+        &mut self.writer
     }
 
     /// Episodes ended so far.

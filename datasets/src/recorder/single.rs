@@ -24,8 +24,14 @@ impl RecordSource for Single<'_> {
     fn buffers(&self) -> &VecBuffers {
         self.buffers
     }
-    fn env(&self, _i: usize) -> &TripodEnv {
-        self.env
+    fn config(&self) -> &EnvConfig {
+        self.env.config()
+    }
+    fn rng_state(&self, _i: usize) -> RngState {
+        self.env.episode_rng_state()
+    }
+    fn env(&self, _i: usize) -> Option<&TripodEnv> {
+        Some(self.env)
     }
 }
 

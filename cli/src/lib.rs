@@ -1,4 +1,5 @@
-//! The `tripod` command line: batch rollouts to MCAP, file inspection, replay and recovery.
+//! The `tripod` command line: batch rollouts to MCAP, file inspection, replay and recovery;
+//! and the robot: the hardware-in-the-loop robot, bring-up, calibration, deployment.
 //! One implementation for the `tripod` binary and `python -m tripod_gym rollout` (which
 //! forwards here through the bindings), so both take the same flags and write the same
 //! metadata. Binary code: it reports with `anyhow`, the library's APIs with typed errors.
@@ -8,6 +9,10 @@
 //! tripod info FILE_OR_DIR
 //! tripod replay FILE_OR_DIR --episode K [--out REPLAY.mcap]
 //! tripod recover KILLED.mcap --out RECOVERED.mcap
+//! tripod hil [--robot robot.toml] [--policy FILE|RUN] [--fault KIND[:ARG]@SECS]
+//! tripod check --port PORT [--robot robot.toml]
+//! tripod calibrate --port PORT --out robot.toml [--pose nominal|zero]
+//! tripod deploy --policy FILE|RUN --port PORT [--robot robot.toml] [--command vx,vy,wz | --command-stdin] [--duration S] [--dry-run]
 //! ```
 
 use std::path::PathBuf;
@@ -21,7 +26,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
 use tripod_policies::{LoadedSpec, PolicySpec};
 
-use crate::{
+pub mod robot;
+
+use tripod_datasets::{
     read_recording, recover, replay_episode, Compression, Recorder, RecorderOptions, WriterOptions,
 };
 
@@ -118,6 +125,86 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Serve the hardware-in-the-loop robot: the simulation in real time, answering on a
+    /// pseudo-terminal as the nine servos and the sensor hub (prints the pty's path).
+    Hil {
+        /// Robot description (default: IDs 1-9, hub 100, 1 Mbaud).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// Env config of the simulation (default: the policy's, else the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A policy file or run whose env config to simulate.
+        #[arg(long)]
+        policy: Option<String>,
+        /// Seed of the simulated episode.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Inject a fault, KIND[:ARG]@SECS after torque-on: drop:P, corrupt:P, silent:JOINT,
+        /// silent-hub, latency:MS, overheat:JOINT, push:M_PER_S (repeatable).
+        #[arg(long)]
+        fault: Vec<String>,
+        /// Also write the pty's path to this file.
+        #[arg(long)]
+        path_file: Option<PathBuf>,
+    },
+    /// Bring-up: ping every device and print model, firmware, limits, temperature, position.
+    Check {
+        /// Robot description (default: IDs 1-9, hub 100, 1 Mbaud).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// Serial port (a USB adapter, or `tripod hil`'s pty).
+        #[arg(long)]
+        port: PathBuf,
+    },
+    /// Record the zero offsets: the robot held in a known pose, torque off.
+    Calibrate {
+        /// Robot description to start from.
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// Serial port.
+        #[arg(long)]
+        port: PathBuf,
+        /// The pose the robot is held in: nominal (the config's standing pose) or zero.
+        #[arg(long, default_value = "nominal")]
+        pose: String,
+        /// Env config whose nominal pose to use.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Where to write the calibrated description.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run a policy on the robot: Verify, Hold, Ramp, Run; any fault latches SafeStop with
+    /// torque off. Records the run to MCAP.
+    Deploy {
+        #[arg(long, help = policy_help())]
+        policy: String,
+        /// Robot description (default: IDs 1-9, hub 100, 1 Mbaud).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// Serial port (a USB adapter, or `tripod hil`'s pty).
+        #[arg(long)]
+        port: PathBuf,
+        /// The command: vx,vy,wz (m/s, m/s, rad/s).
+        #[arg(long, default_value = "0,0,0", value_parser = robot::parse_command, allow_hyphen_values = true)]
+        command: [f64; 3],
+        /// Read commands (vx,vy,wz lines) from stdin while running.
+        #[arg(long)]
+        command_stdin: bool,
+        /// Seconds of Run before an orderly stop (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Read and compute, never enable torque.
+        #[arg(long)]
+        dry_run: bool,
+        /// The run's log (MCAP; default: deploy-UNIXTIME.mcap).
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// Env config for a scripted policy (a learned policy carries its own).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
 }
 
 /// Runs the command line `args` (the first is the program name) and returns the exit
@@ -145,6 +232,57 @@ where
 
 fn run(cli: Cli) -> Result<i32> {
     match cli.command {
+        Command::Hil {
+            robot,
+            config,
+            policy,
+            seed,
+            fault,
+            path_file,
+        } => robot::serve_hil(
+            robot.as_deref(),
+            config.as_deref(),
+            policy.as_deref(),
+            seed,
+            &fault,
+            path_file.as_deref(),
+        ),
+        Command::Check { robot, port } => robot::check(robot.as_deref(), &port),
+        Command::Calibrate {
+            robot,
+            port,
+            pose,
+            config,
+            out,
+        } => robot::calibrate(robot.as_deref(), &port, config.as_deref(), &pose, &out),
+        Command::Deploy {
+            policy,
+            robot,
+            port,
+            command,
+            command_stdin,
+            duration,
+            dry_run,
+            log,
+            config,
+        } => {
+            if let Some(d) = duration {
+                if !(d.is_finite() && d > 0.0) {
+                    anyhow::bail!("--duration {d}: must be positive");
+                }
+            }
+            robot::deploy(robot::DeployArgs {
+                policy,
+                robot,
+                port,
+                command,
+                command_stdin,
+                duration,
+                dry_run,
+                log,
+                config,
+            })
+        }
         Command::Rollout {
             task,
             policy,
