@@ -441,23 +441,7 @@ impl TripodEnv {
         obs_out: &mut [f32],
         reward_terms_out: &mut [f32],
     ) -> Result<StepOutcome> {
-        if obs_out.len() != self.layout.dim {
-            return Err(Error::BufferSize {
-                name: "observation",
-                expected: self.layout.dim,
-                actual: obs_out.len(),
-            });
-        }
-        if reward_terms_out.len() != self.num_reward_terms {
-            return Err(Error::BufferSize {
-                name: "reward_terms",
-                expected: self.num_reward_terms,
-                actual: reward_terms_out.len(),
-            });
-        }
-        if !self.episode_running || self.physics.is_none() {
-            return Err(Error::NeedsReset { env_index: 0 });
-        }
+        self.check_step(obs_out, reward_terms_out)?;
         let command = ActionMap::of(&self.episode.config).commands(action);
         Ok(self.advance(&command, action, None, obs_out, reward_terms_out))
     }
@@ -475,23 +459,7 @@ impl TripodEnv {
         obs_out: &mut [f32],
         reward_terms_out: &mut [f32],
     ) -> Result<StepOutcome> {
-        if obs_out.len() != self.layout.dim {
-            return Err(Error::BufferSize {
-                name: "observation",
-                expected: self.layout.dim,
-                actual: obs_out.len(),
-            });
-        }
-        if reward_terms_out.len() != self.num_reward_terms {
-            return Err(Error::BufferSize {
-                name: "reward_terms",
-                expected: self.num_reward_terms,
-                actual: reward_terms_out.len(),
-            });
-        }
-        if !self.episode_running || self.physics.is_none() {
-            return Err(Error::NeedsReset { env_index: 0 });
-        }
+        self.check_step(obs_out, reward_terms_out)?;
         let map = ActionMap::of(&self.episode.config);
         let mut targets = [0.0; NUM_JOINTS];
         let mut position = [false; NUM_JOINTS];
@@ -513,7 +481,29 @@ impl TripodEnv {
         Ok(self.advance(commands, &action, push, obs_out, reward_terms_out))
     }
 
-    /// One control step of `command` (buffers and episode checked by the caller).
+    /// `Ok` when the output buffers fit and an episode is running (nothing changes on error).
+    fn check_step(&self, obs_out: &[f32], reward_terms_out: &[f32]) -> Result<()> {
+        if obs_out.len() != self.layout.dim {
+            return Err(Error::BufferSize {
+                name: "observation",
+                expected: self.layout.dim,
+                actual: obs_out.len(),
+            });
+        }
+        if reward_terms_out.len() != self.num_reward_terms {
+            return Err(Error::BufferSize {
+                name: "reward_terms",
+                expected: self.num_reward_terms,
+                actual: reward_terms_out.len(),
+            });
+        }
+        if !self.episode_running || self.physics.is_none() {
+            return Err(Error::NeedsReset { env_index: 0 });
+        }
+        Ok(())
+    }
+
+    /// One control step of `command` (buffers and episode checked by [`Self::check_step`]).
     fn advance(
         &mut self,
         command: &[MotorCommand; NUM_JOINTS],
