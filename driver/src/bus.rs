@@ -270,13 +270,10 @@ impl<T: Transport> Protocol2Bus<T> {
         }
     }
 
-    fn single(&mut self, packet: &Packet, data_len: usize) -> Result<Packet> {
-        let id = packet.id;
-        let reply = self
-            .transact(packet, &[id], protocol::OVERHEAD_BYTES + 1 + data_len)?
-            .pop()
-            .flatten()
-            .ok_or_else(|| self.timeout(id))?;
+    /// Device `id`'s reply, if it came, as a status without error carrying `data_len`
+    /// bytes.
+    fn checked(&self, id: u8, reply: Option<Packet>, data_len: usize) -> Result<Packet> {
+        let reply = reply.ok_or_else(|| self.timeout(id))?;
         let error = reply.error();
         if error & status_error::NUMBER_MASK != 0 {
             return Err(Error::Status { id, error });
@@ -288,6 +285,15 @@ impl<T: Transport> Protocol2Bus<T> {
             });
         }
         Ok(reply)
+    }
+
+    fn single(&mut self, packet: &Packet, data_len: usize) -> Result<Packet> {
+        let id = packet.id;
+        let reply = self
+            .transact(packet, &[id], protocol::OVERHEAD_BYTES + 1 + data_len)?
+            .pop()
+            .flatten();
+        self.checked(id, reply, data_len)
     }
 
     /// Ping: (model number, firmware version).
@@ -338,22 +344,7 @@ impl<T: Transport> Protocol2Bus<T> {
         Ok(ids
             .iter()
             .zip(replies)
-            .map(|(&id, r)| {
-                let r = r.ok_or_else(|| self.timeout(id))?;
-                if r.error() & status_error::NUMBER_MASK != 0 {
-                    return Err(Error::Status {
-                        id,
-                        error: r.error(),
-                    });
-                }
-                if r.data().len() != item.size as usize {
-                    return Err(Error::BadReply {
-                        id,
-                        reason: format!("{} data bytes, {} expected", r.data().len(), item.size),
-                    });
-                }
-                Ok(r)
-            })
+            .map(|(&id, r)| self.checked(id, r, item.size as usize))
             .collect())
     }
 
@@ -540,22 +531,11 @@ impl<T: Transport> RobotBus for Protocol2Bus<T> {
         }
         let id = self.desc.hub.id;
         let item = hub::SENSOR_BLOCK;
-        match self.transact(
+        match self.single(
             &Packet::read(id, item.address, item.size),
-            &[id],
-            protocol::OVERHEAD_BYTES + 1 + item.size as usize,
+            item.size as usize,
         ) {
-            Ok(mut r) => match r.pop().flatten() {
-                Some(p) if p.data().len() == item.size as usize => {
-                    out.hub = Some(hub_block(p.data(), p.error() & status_error::ALERT != 0));
-                }
-                Some(p) => out.errors.push(format!(
-                    "hub {id}: {} data bytes, error {:#04x}",
-                    p.data().len(),
-                    p.error()
-                )),
-                None => out.errors.push(self.timeout(id).to_string()),
-            },
+            Ok(p) => out.hub = Some(hub_block(p.data(), p.error() & status_error::ALERT != 0)),
             Err(e) => out.errors.push(e.to_string()),
         }
         out

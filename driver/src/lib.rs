@@ -10,12 +10,14 @@
 //!   implementation over any byte [`bus::Transport`] (a serial port: a USB adapter on the
 //!   robot, a pseudo-terminal in tests); replies are matched by ID under a deadline, so one
 //!   silent servo fails only itself;
+//! - [`clock`]: waiting for a deadline (the runtime's loop, the HIL robot's replies);
 //! - [`robot`]: the robot description (`robot.toml`): servo IDs, zero offsets, directions,
 //!   limits, the bus, the safety thresholds;
 //! - [`hil`]: the hardware-in-the-loop robot: the simulation, in real time, answering as the
 //!   nine servos and the sensor hub on a pseudo-terminal, with fault injection.
 
 pub mod bus;
+pub mod clock;
 pub mod error;
 pub mod hil;
 pub mod protocol;

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use tripod_datasets::schema::RobotCycle;
 use tripod_driver::bus::{BusReadings, RobotBus};
+use tripod_driver::clock::sleep_until;
 use tripod_driver::robot::RobotDescription;
 use tripod_env::observation::{build_observation, ObservationLayout};
 use tripod_env::sensors::SensorReadings;
@@ -473,21 +474,4 @@ impl<'a> Loop<'a> {
 /// f64s as little-endian bytes (the schema's arrays).
 fn to_bytes(values: &[f64]) -> Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
-}
-
-/// Sleeps to `at`; the last 0.3 ms spin (the OS sleeps in steps of 50-100 us and more
-/// under load).
-fn sleep_until(at: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= at {
-            return;
-        }
-        let left = at - now;
-        if left > Duration::from_micros(300) {
-            std::thread::sleep(left - Duration::from_micros(250));
-        } else {
-            std::hint::spin_loop();
-        }
-    }
 }

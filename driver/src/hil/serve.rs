@@ -9,6 +9,7 @@ use serial2::SerialPort;
 
 use super::HilRobot;
 use crate::bus::Transport;
+use crate::clock::sleep_until;
 use crate::error::{Error, Result};
 use crate::protocol::Decoder;
 
@@ -77,21 +78,4 @@ pub fn serve(port: &mut impl Transport, robot: &mut HilRobot, stop: &AtomicBool)
         }
     }
     Ok(answered)
-}
-
-/// Sleeps to `at` (short waits spin: the OS sleeps in 50-100 us steps, longer than a reply's
-/// wire time at 1 Mbaud).
-fn sleep_until(at: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= at {
-            return;
-        }
-        let left = at - now;
-        if left > Duration::from_micros(300) {
-            std::thread::sleep(left - Duration::from_micros(200));
-        } else {
-            std::hint::spin_loop();
-        }
-    }
 }
