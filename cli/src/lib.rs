@@ -47,7 +47,7 @@ fn task_names() -> Vec<&'static str> {
     TaskKind::ALL.iter().map(|t| t.name()).collect()
 }
 
-fn policy_help() -> String {
+pub(crate) fn policy_help() -> String {
     format!(
         "Policy: {}, a policy file (.onnx, `python -m tripod_gym export`) or a run folder \
          holding policy.onnx; `random` takes --seed",
@@ -177,34 +177,7 @@ enum Command {
     },
     /// Run a policy on the robot: Verify, Hold, Ramp, Run; any fault latches SafeStop with
     /// torque off. Records the run to MCAP.
-    Deploy {
-        #[arg(long, help = policy_help())]
-        policy: String,
-        /// Robot description (default: IDs 1-9, hub 100, 1 Mbaud).
-        #[arg(long)]
-        robot: Option<PathBuf>,
-        /// Serial port (a USB adapter, or `tripod hil`'s pty).
-        #[arg(long)]
-        port: PathBuf,
-        /// The command: vx,vy,wz (m/s, m/s, rad/s).
-        #[arg(long, default_value = "0,0,0", value_parser = robot::parse_command, allow_hyphen_values = true)]
-        command: [f64; 3],
-        /// Read commands (vx,vy,wz lines) from stdin while running.
-        #[arg(long)]
-        command_stdin: bool,
-        /// Seconds of Run before an orderly stop (default: until Ctrl-C).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Read and compute, never enable torque.
-        #[arg(long)]
-        dry_run: bool,
-        /// The run's log (MCAP; default: deploy-UNIXTIME.mcap).
-        #[arg(long)]
-        log: Option<PathBuf>,
-        /// Env config for a scripted policy (a learned policy carries its own).
-        #[arg(long)]
-        config: Option<PathBuf>,
-    },
+    Deploy(robot::DeployArgs),
 }
 
 /// Runs the command line `args` (the first is the program name) and returns the exit
@@ -255,34 +228,7 @@ fn run(cli: Cli) -> Result<i32> {
             config,
             out,
         } => robot::calibrate(robot.as_deref(), &port, config.as_deref(), &pose, &out),
-        Command::Deploy {
-            policy,
-            robot,
-            port,
-            command,
-            command_stdin,
-            duration,
-            dry_run,
-            log,
-            config,
-        } => {
-            if let Some(d) = duration {
-                if !(d.is_finite() && d > 0.0) {
-                    anyhow::bail!("--duration {d}: must be positive");
-                }
-            }
-            robot::deploy(robot::DeployArgs {
-                policy,
-                robot,
-                port,
-                command,
-                command_stdin,
-                duration,
-                dry_run,
-                log,
-                config,
-            })
-        }
+        Command::Deploy(args) => robot::deploy(args),
         Command::Rollout {
             task,
             policy,

@@ -3,7 +3,7 @@
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
@@ -163,25 +163,42 @@ pub fn calibrate(
 }
 
 /// `tripod deploy` arguments.
+#[derive(clap::Args)]
 pub struct DeployArgs {
-    /// Policy spec.
-    pub policy: String,
-    /// robot.toml.
-    pub robot: Option<PathBuf>,
-    /// Serial port.
-    pub port: PathBuf,
-    /// vx,vy,wz.
-    pub command: [f64; 3],
-    /// Read commands from stdin.
-    pub command_stdin: bool,
-    /// Run phase length, s.
-    pub duration: Option<f64>,
-    /// Dry run.
-    pub dry_run: bool,
-    /// Log file.
-    pub log: Option<PathBuf>,
-    /// Env config (for scripted policies; a learned policy carries its own).
-    pub config: Option<PathBuf>,
+    #[arg(long, help = crate::policy_help())]
+    policy: String,
+    /// Robot description (default: IDs 1-9, hub 100, 1 Mbaud).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Serial port (a USB adapter, or `tripod hil`'s pty).
+    #[arg(long)]
+    port: PathBuf,
+    /// The command: vx,vy,wz (m/s, m/s, rad/s).
+    #[arg(long, default_value = "0,0,0", value_parser = parse_command, allow_hyphen_values = true)]
+    command: [f64; 3],
+    /// Read commands (vx,vy,wz lines) from stdin while running.
+    #[arg(long)]
+    command_stdin: bool,
+    /// Seconds of Run before an orderly stop (default: until Ctrl-C).
+    #[arg(long, value_parser = parse_duration)]
+    duration: Option<f64>,
+    /// Read and compute, never enable torque.
+    #[arg(long)]
+    dry_run: bool,
+    /// The run's log (MCAP; default: deploy-UNIXTIME.mcap).
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Env config for a scripted policy (a learned policy carries its own).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// Parses a positive number of seconds.
+fn parse_duration(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(d) if d.is_finite() && d > 0.0 => Ok(d),
+        _ => Err(format!("{s:?}: must be a positive number of seconds")),
+    }
 }
 
 /// Parses `vx,vy,wz`.
@@ -292,7 +309,6 @@ pub fn deploy(a: DeployArgs) -> Result<i32> {
     if let Some(p) = &report.log_path {
         eprintln!("tripod deploy: log {}", p.display());
     }
-    let _ = stop.load(Ordering::Relaxed);
     Ok(match report.final_state {
         State::Stopped => 0,
         _ if matches!(report.reason, tripod_runtime::StopReason::Interrupted) => 130,

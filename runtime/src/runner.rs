@@ -130,11 +130,7 @@ pub fn deploy(
             bus.torque_enabled().iter().all(|t| *t == Some(false))
         });
     let (reason, stop_cycle) = result?;
-    let final_state = if reason.is_fault() {
-        State::SafeStop
-    } else {
-        State::Stopped
-    };
+    let final_state = reason.end_state();
     if let Some(log) = log.as_mut() {
         let mut msg = run.cycle_message(
             stop_cycle + 1,
@@ -436,17 +432,11 @@ impl<'a> Loop<'a> {
                     }
                 }
             }
+            if let Some(r) = &reason {
+                self.state = r.end_state();
+            }
             if let Some(l) = log.as_deref_mut() {
-                let state = if reason.is_some() {
-                    if reason.as_ref().is_some_and(|r| r.is_fault()) {
-                        State::SafeStop
-                    } else {
-                        State::Stopped
-                    }
-                } else {
-                    self.state
-                };
-                let mut msg = self.cycle_message(cycle, state, jitter, work, &readings);
+                let mut msg = self.cycle_message(cycle, self.state, jitter, work, &readings);
                 if let Some(r) = &reason {
                     msg.stop_reason = r.to_string();
                 }
@@ -459,11 +449,6 @@ impl<'a> Loop<'a> {
                 }
             }
             if let Some(r) = reason {
-                if r.is_fault() {
-                    self.state = State::SafeStop;
-                } else {
-                    self.state = State::Stopped;
-                }
                 return Ok((r, cycle));
             }
             cycle += 1;

@@ -125,6 +125,15 @@ impl StopReason {
     pub fn is_fault(&self) -> bool {
         !matches!(self, StopReason::Completed)
     }
+
+    /// The state a run ends in for this reason: SafeStop after a fault, Stopped otherwise.
+    pub fn end_state(&self) -> State {
+        if self.is_fault() {
+            State::SafeStop
+        } else {
+            State::Stopped
+        }
+    }
 }
 
 impl fmt::Display for StopReason {
