@@ -88,7 +88,12 @@ pub struct LearnedPolicy {
 impl LearnedPolicy {
     /// Loads a policy file for envs (or a robot) configured by `cfg`; the contract must match.
     pub fn load(path: impl AsRef<std::path::Path>, cfg: &EnvConfig) -> Result<Self> {
-        let model = OnnxModel::load(path)?;
+        Self::from_model(&OnnxModel::load(path)?, cfg)
+    }
+
+    /// A loaded policy file for envs (or a robot) configured by `cfg`; the contract must
+    /// match.
+    pub fn from_model(model: &OnnxModel, cfg: &EnvConfig) -> Result<Self> {
         model.contract().check(cfg)?;
         Ok(Self {
             name: model.path().display().to_string(),
@@ -295,20 +300,12 @@ impl LoadedSpec {
     /// policy's contract is checked against `cfg`.
     pub fn single(&self, cfg: &EnvConfig, default_seed: u64) -> Result<Box<dyn Policy>> {
         if let Some(model) = &self.model {
-            model.contract().check(cfg)?;
-            return Ok(Box::new(LearnedPolicy {
-                name: model.path().display().to_string(),
-                contract: model.contract().clone(),
-                plan: model.plan(1)?,
-            }));
+            return Ok(Box::new(LearnedPolicy::from_model(model, cfg)?));
         }
-        Ok(match self.spec.clone().with_default_seed(default_seed) {
-            PolicySpec::Zero => Box::new(ZeroPolicy),
-            PolicySpec::Random { seed } => {
-                Box::new(RandomPolicy::new(seed.unwrap_or(default_seed), 0))
-            }
-            PolicySpec::Gait(kind) => Box::new(ScriptedGait::new(cfg, GaitConfig::for_kind(kind))?),
-            PolicySpec::File(_) => unreachable!("a file spec has its model loaded"),
-        })
+        // The other specs: env 0 of a batch of one.
+        match PolicyBatch::new(&self.spec, cfg, 1, default_seed)?.inner {
+            Batch::PerEnv(mut policies) => Ok(policies.pop().expect("a batch of one")),
+            Batch::Learned(_) => unreachable!("a file spec has its model loaded"),
+        }
     }
 }
