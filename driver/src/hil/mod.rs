@@ -251,11 +251,8 @@ impl HilRobot {
         }
         // Servo heating: first order towards ambient + k i^2 (2 min time constant), plus
         // the overheat fault's 20 deg C/s.
-        let motor = &self.env.config().motor;
-        let torque_per_amp =
-            motor.gear_efficiency * motor.gear_ratio * motor.torque_constant_nm_per_a;
         for j in 0..NUM_JOINTS {
-            let i = self.env.joint_effort_nm()[j] / torque_per_amp;
+            let i = self.joint_current_a(j);
             let target = AMBIENT_C + 2.0 * i * i;
             self.temperature_c[j] += (target - self.temperature_c[j]) * dt / 120.0;
         }
@@ -269,12 +266,17 @@ impl HilRobot {
         self.publish();
     }
 
+    /// The current that gives joint `j`'s last torque through the gearbox, A (joint sign).
+    fn joint_current_a(&self, j: usize) -> f64 {
+        let m = &self.env.config().motor;
+        self.env.joint_effort_nm()[j]
+            / (m.gear_efficiency * m.gear_ratio * m.torque_constant_nm_per_a)
+    }
+
     /// Writes the simulated readings into the devices' tables.
     fn publish(&mut self) {
         let r = self.env.readings().clone();
-        let motor = &self.env.config().motor;
-        let torque_per_amp =
-            motor.gear_efficiency * motor.gear_ratio * motor.torque_constant_nm_per_a;
+        let limit_a = self.env.config().motor.current_limit_a;
         for j in 0..NUM_JOINTS {
             let dir = self.desc.joints_in_order()[j].direction as f64;
             let ticks = self.desc.ticks(j, r.joint_pos_rad[j]);
@@ -282,8 +284,7 @@ impl HilRobot {
                 as i32;
             // The winding current, which the servo's driver holds within its limit (the
             // joint torque also carries friction and back-EMF damping).
-            let amps = (dir * self.env.joint_effort_nm()[j] / torque_per_amp)
-                .clamp(-motor.current_limit_a, motor.current_limit_a);
+            let amps = (dir * self.joint_current_a(j)).clamp(-limit_a, limit_a);
             let cur = (amps / table::CURRENT_A_PER_UNIT).round() as i32;
             self.servos[j].set_present(ticks, vel, cur, self.temperature_c[j]);
         }
