@@ -132,15 +132,12 @@ pub fn deploy(
     let (reason, stop_cycle) = result?;
     let final_state = reason.end_state();
     if let Some(log) = log.as_mut() {
-        let mut msg = run.cycle_message(
-            stop_cycle + 1,
-            final_state,
-            0.0,
-            0.0,
-            &BusReadings::default(),
-        );
+        // The closing record: the robot as read after the switch-off (a device gone is
+        // missing here too), and whether every servo confirmed torque off.
+        let after = bus.read();
+        let mut msg = run.cycle_message(stop_cycle + 1, final_state, 0.0, 0.0, &after);
         msg.stop_reason = reason.to_string();
-        msg.torque_on = false;
+        msg.torque_on = !torque_off_confirmed;
         log.cycle(&msg)?;
     }
     if let Some(log) = log {
