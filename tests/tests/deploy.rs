@@ -17,8 +17,9 @@ use tripod_env::{EnvConfig, TaskKind, TripodEnv, NUM_JOINTS};
 use tripod_policies::{LoadedSpec, PolicySpec};
 use tripod_runtime::{DeployOptions, State, StopReason};
 
-/// The tests that run a real-time loop take turns: on two cores, two HIL robots and two
-/// loops at once miss their deadlines for want of a CPU, not for a fault.
+/// The tests that run a real-time loop take turns, and the CPU-bound property tests wait for
+/// them: on two cores, two HIL robots and two loops at once (or one beside a busy test) miss
+/// their deadlines for want of a CPU, not for a fault.
 static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn real_time() -> std::sync::MutexGuard<'static, ()> {
@@ -115,6 +116,8 @@ proptest! {
         id in 0u8..=252,
         data in proptest::collection::vec(any::<u8>(), 0..40),
     ) {
+        // (Off the CPUs while a real-time test runs.)
+        let _turn = real_time();
         let packet = Packet::write(id, 116, &data);
         let mut d = Decoder::new();
         d.push(&noise);
@@ -148,6 +151,7 @@ proptest! {
         at in any::<prop::sample::Index>(),
         flip in 1u8..=255,
     ) {
+        let _turn = real_time();
         let packet = Packet::write(7, 116, &data);
         let mut wire = packet.encode();
         let k = at.index(wire.len());
