@@ -368,16 +368,18 @@ impl<'a> Loop<'a> {
                             run_started = Some(cycle);
                             policy.reset();
                             self.last_action = [0.0; NUM_JOINTS];
-                            self.observation(&mut obs);
-                            if let Some(l) = log.as_deref_mut() {
-                                l.start(&obs)?;
-                            }
                         }
                     }
                     State::Run => {
                         self.observation(&mut obs);
-                        if let (Some(l), Some(a)) = (log.as_deref_mut(), pending.take()) {
-                            l.step(&a, &obs, None)?;
+                        // The episode starts with the observation the first action is
+                        // computed from; each action is logged with the one that follows it.
+                        if let Some(l) = log.as_deref_mut() {
+                            if !l.episode_open() {
+                                l.start(&obs)?;
+                            } else if let Some(a) = pending.take() {
+                                l.step(&a, &obs, None)?;
+                            }
                         }
                         if obs.iter().any(|v| !v.is_finite()) {
                             reason = Some(StopReason::NonFinite("observation"));

@@ -405,3 +405,52 @@ fn dry_run_never_enables_torque() {
         "torque never came on, physics never started"
     );
 }
+
+#[test]
+fn a_deployed_policy_file_sends_what_it_computes_from_the_robots_observations() {
+    let _turn = real_time();
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/policy-v1.onnx");
+    let spec = LoadedSpec::load(PolicySpec::File(file.clone())).unwrap();
+    let cfg = spec.env_config(None);
+    let served = Served::start(&cfg, 0, vec![]);
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("run.mcap");
+    let report = deploy(
+        &served,
+        &cfg,
+        file.to_str().unwrap(),
+        [0.05, 0.0, 0.1],
+        1.0,
+        Some(log.clone()),
+    );
+    served.finish();
+    assert!(
+        report.run_cycles >= 5,
+        "{} Run cycles ({})",
+        report.run_cycles,
+        report.reason
+    );
+    let episodes = tripod_datasets::EpisodeReader::new()
+        .read_file(&log)
+        .unwrap();
+    let ep = &episodes[0];
+    let d = tripod_env::observation::ObservationLayout::for_task(cfg.task.kind).dim;
+    let model = tripod_policies::OnnxModel::load(&file).unwrap();
+    let mut plan = model.plan(1).unwrap();
+    let steps = ep.actions.len() / NUM_JOINTS;
+    assert!(steps >= 5);
+    // The command reaches the observation as given.
+    assert_eq!(&ep.observations[d - 3..d], &[0.05, 0.0, 0.1]);
+    // Rate limiting may hold a target back, never the action logged: it is the policy's.
+    let mut action = [0.0f32; NUM_JOINTS];
+    for t in 0..steps - 1 {
+        plan.act(&ep.observations[t * d..(t + 1) * d], &mut action)
+            .unwrap();
+        for (a, logged) in action
+            .iter()
+            .zip(&ep.actions[t * NUM_JOINTS..(t + 1) * NUM_JOINTS])
+        {
+            assert_eq!(a.clamp(-1.0, 1.0), *logged, "step {t}");
+        }
+    }
+}
