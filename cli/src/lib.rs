@@ -12,6 +12,7 @@
 //! tripod hil [--robot robot.toml] [--policy FILE|RUN] [--fault KIND[:ARG]@SECS]
 //! tripod check --port PORT [--robot robot.toml]
 //! tripod calibrate --port PORT --out robot.toml [--pose nominal|zero]
+//! tripod sim2real RUN.mcap [--json REPORT.json]
 //! tripod deploy --policy FILE|RUN --port PORT [--robot robot.toml] [--command vx,vy,wz | --command-stdin] [--duration S] [--dry-run]
 //! ```
 
@@ -178,6 +179,16 @@ enum Command {
     /// Run a policy on the robot: Verify, Hold, Ramp, Run; any fault latches SafeStop with
     /// torque off. Records the run to MCAP.
     Deploy(robot::DeployArgs),
+    /// Sim versus real: a deployed run's log beside the simulation started from the same
+    /// state and driven by the same actions (RMS per observation block, and standing still
+    /// from the same state as the scale).
+    Sim2real {
+        /// The run's log (`tripod deploy --log`).
+        log: PathBuf,
+        /// Also write the report as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
 }
 
 /// Runs the command line `args` (the first is the program name) and returns the exit
@@ -229,6 +240,7 @@ fn run(cli: Cli) -> Result<i32> {
             out,
         } => robot::calibrate(robot.as_deref(), &port, config.as_deref(), &pose, &out),
         Command::Deploy(args) => robot::deploy(args),
+        Command::Sim2real { log, json } => robot::sim2real(&log, json.as_deref()),
         Command::Rollout {
             task,
             policy,

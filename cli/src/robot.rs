@@ -315,3 +315,49 @@ pub fn deploy(a: DeployArgs) -> Result<i32> {
         _ => 3,
     })
 }
+
+/// `tripod sim2real`.
+pub fn sim2real(log: &Path, json: Option<&Path>) -> Result<i32> {
+    let r = tripod_runtime::sim2real(log)?;
+    println!(
+        "{} control steps; the replay {}",
+        r.steps,
+        match r.replay_ended_at {
+            Some(t) => format!("fell at step {t}"),
+            None => "stayed up".into(),
+        }
+    );
+    println!(
+        "{:<24} {:>14} {:>16}  unit",
+        "observation block", "RMS replay", "RMS standing"
+    );
+    for b in &r.blocks {
+        println!(
+            "{:<24} {:>14.4} {:>16.4}  {}",
+            b.name, b.rms_replay, b.rms_standing, b.unit
+        );
+    }
+    if let Some(path) = json {
+        let blocks: Vec<_> = r
+            .blocks
+            .iter()
+            .map(|b| {
+                serde_json::json!({
+                    "block": b.name,
+                    "unit": b.unit,
+                    "rms_replay": b.rms_replay,
+                    "rms_standing": b.rms_standing,
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({
+            "log": log.display().to_string(),
+            "steps": r.steps,
+            "replay_ended_at": r.replay_ended_at,
+            "blocks": blocks,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(0)
+}

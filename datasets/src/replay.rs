@@ -9,6 +9,7 @@ use tripod_env::{AutoresetMode, EnvConfig, Seeds, VecEnv, NUM_JOINTS};
 use crate::error::{Error, Result};
 use crate::reader::{Episode, Recording};
 use crate::recorder::{Recorder, RecorderOptions};
+use crate::schema;
 use crate::writer::WriterOptions;
 
 /// Where a replay first differed from the recording.
@@ -71,6 +72,16 @@ pub fn replay_episode(
     episode_id: u64,
     out: Option<&Path>,
 ) -> Result<ReplayReport> {
+    if recording
+        .message_counts
+        .contains_key(schema::TOPIC_ROBOT_CYCLE)
+    {
+        return Err(Error::Invalid {
+            name: "recording",
+            value: format!("episode {episode_id}"),
+            reason: "recorded on a robot (it has /robot/cycle): there is no simulation to re-run; `tripod sim2real` compares it with one".into(),
+        });
+    }
     let ep: &Episode = recording
         .episodes
         .iter()

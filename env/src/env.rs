@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -14,7 +14,7 @@ use crate::motor::{ControlMode, Motor, MotorCommand};
 use crate::observation::{build_observation, ObservationLayout};
 use crate::physics::{self, InitialState, JointDrive, PhysicsBackend, RobotState, StateDetail};
 use crate::randomization::Perturbation;
-use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS, NUM_LEGS};
+use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS};
 use crate::sensors::{read_sensors, SensorReadings};
 use crate::task::{heading_frame_velocity, RewardInputs, RewardTerms, TaskState};
 
@@ -304,21 +304,12 @@ impl TripodEnv {
             };
             *q = (nominal[j % 3] + dq).clamp(lo, hi);
         }
-        let lowest = (0..NUM_LEGS)
-            .map(|leg| {
-                self.model
-                    .foot_pos_in_base(leg, [q0[3 * leg], q0[3 * leg + 1], q0[3 * leg + 2]])
-                    .z
-            })
-            .fold(f64::INFINITY, f64::min);
-        let init = InitialState {
-            world_from_base: Isometry3::from_parts(
-                Translation3::new(0.0, 0.0, -lowest + cfg.robot.foot_radius_m),
-                UnitQuaternion::identity(),
-            ),
-            joint_pos_rad: q0,
-            linvel_in_world_m_per_s: Vector3::zeros(),
-        };
+        let init = InitialState::standing(
+            &self.model,
+            q0,
+            UnitQuaternion::identity(),
+            cfg.robot.foot_radius_m,
+        );
         self.reset_to(&init)?;
         obs_out.copy_from_slice(&self.obs);
         Ok(())

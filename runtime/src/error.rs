@@ -7,6 +7,9 @@ pub enum Error {
     /// The driver failed (opening the port, the robot description).
     #[error(transparent)]
     Driver(#[from] tripod_driver::Error),
+    /// The env (the simulation sim2real runs) refused something.
+    #[error(transparent)]
+    Env(#[from] tripod_env::Error),
     /// The policy failed to load or does not fit the robot.
     #[error(transparent)]
     Policy(#[from] tripod_policies::Error),

@@ -12,12 +12,15 @@
 //! safety (clamp to the joint limits, limit the rate, then the checks of
 //! [`safety::Monitor`]), write (one sync write). The states: Disarmed, Verify, Hold, Ramp,
 //! Run, SafeStop ([`safety::State`]); any fault latches SafeStop with torque off.
+//! [`sim2real`] compares a run's log with the simulation started from the same state.
 
 pub mod error;
 pub mod log;
 pub mod runner;
 pub mod safety;
+pub mod sim2real;
 
 pub use error::{Error, Result};
 pub use runner::{deploy, DeployOptions, RunReport, TimingStats};
 pub use safety::{Device, State, StopReason};
+pub use sim2real::{sim2real, BlockComparison, Sim2RealReport};

@@ -274,6 +274,20 @@ fn deployed_gait_walks_on_the_hil_robot_as_in_simulation() {
         .unwrap();
     assert_eq!(episodes.len(), 1);
     assert!(episodes[0].actions.len() / NUM_JOINTS + 2 >= report.run_cycles as usize);
+    // Sim versus real: the HIL robot is the simulation, so the replay of its actions from
+    // its starting state tracks its joints far better than standing still does.
+    let r = tripod_runtime::sim2real(&log).unwrap();
+    assert_eq!(r.replay_ended_at, None);
+    let joints = &r.blocks[0];
+    assert_eq!(joints.name, "joint_pos_from_nominal");
+    assert!(
+        joints.rms_replay < 0.05 && joints.rms_replay < 0.25 * joints.rms_standing,
+        "{joints:?}"
+    );
+    // Nothing to re-simulate: replay refuses, and says what to use.
+    let rec = tripod_datasets::read_recording(&log).unwrap();
+    let err = tripod_datasets::replay_episode(&rec, episodes[0].episode_id, None).unwrap_err();
+    assert!(err.to_string().contains("sim2real"), "{err}");
 }
 
 #[test]

@@ -5,7 +5,7 @@
 //! and the vectorised env only ever see this interface: [`reduced`] (the default) and
 //! [`rapier`] plug in without touching them.
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::robot::{RobotModel, NUM_JOINTS, NUM_LEGS, NUM_LINKS};
 
@@ -55,6 +55,35 @@ pub struct InitialState {
     pub joint_pos_rad: [f64; NUM_JOINTS],
     /// Linear velocity given to every link, m/s.
     pub linvel_in_world_m_per_s: Vector3<f64>,
+}
+
+impl InitialState {
+    /// At rest with joint angles `joint_pos_rad` and the platform turned by
+    /// `world_from_base_rotation`, above the origin with its lowest foot touching the floor
+    /// (feet of radius `foot_radius_m`).
+    pub fn standing(
+        model: &RobotModel,
+        joint_pos_rad: [f64; NUM_JOINTS],
+        world_from_base_rotation: UnitQuaternion<f64>,
+        foot_radius_m: f64,
+    ) -> Self {
+        let q = &joint_pos_rad;
+        let lowest = (0..NUM_LEGS)
+            .map(|leg| {
+                let foot =
+                    model.foot_pos_in_base(leg, [q[3 * leg], q[3 * leg + 1], q[3 * leg + 2]]);
+                (world_from_base_rotation * foot).z
+            })
+            .fold(f64::INFINITY, f64::min);
+        Self {
+            world_from_base: Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, -lowest + foot_radius_m),
+                world_from_base_rotation,
+            ),
+            joint_pos_rad,
+            linvel_in_world_m_per_s: Vector3::zeros(),
+        }
+    }
 }
 
 /// The simulated robot after a physics step: ground truth, in SI units.
