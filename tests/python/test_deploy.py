@@ -1,0 +1,67 @@
+"""A deployed run from the command line, as a user runs it: `tripod hil` serves the
+simulated robot on a pty, `tripod deploy` drives it, and the run's log opens with
+`load_episodes` and `tripod info`."""
+
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from tripod_gym.datasets import load_episodes, read_info
+
+
+@pytest.fixture
+def hil(tripod_bin, tmp_path):
+    path_file = tmp_path / "pty"
+    config = tmp_path / "walk.toml"
+    config.write_text('[task]\nkind = "walk"\n')
+    proc = subprocess.Popen(
+        [str(tripod_bin), "hil", "--config", str(config), "--path-file", str(path_file)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(200):
+        if path_file.exists() and path_file.read_text().strip():
+            break
+        time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("tripod hil printed no pty")
+    yield path_file.read_text().strip(), config, proc
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_a_deployed_run_opens_with_load_episodes(tripod_bin, hil, tmp_path):
+    port, config, proc = hil
+    log = tmp_path / "run.mcap"
+    out = subprocess.run(
+        [str(tripod_bin), "deploy", "--policy", "shift-and-lift", "--config", str(config),
+         "--port", port, "--command", "0.1,0,0", "--duration", "2", "--log", str(log)],
+        capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "Stopped (completed)" in out.stderr
+    assert "jitter p50" in out.stderr and "deadline misses" in out.stderr
+    (ep,) = list(load_episodes(log))
+    steps = len(ep.actions)
+    assert 90 <= steps <= 101
+    obs = np.asarray(ep.observations)
+    assert obs.shape == (steps + 1, 42)
+    assert np.allclose(obs[:, -3:], [0.1, 0.0, 0.0])
+    # Nothing measures reward or the simulator's ground truth on a robot.
+    assert np.isnan(ep.rewards).all()
+    assert np.isnan(ep.infos["base_x"]).all()
+    info = read_info(log)
+    assert info["num_envs"] == 1 and info["task"] == "walk"
+    report = subprocess.run([str(tripod_bin), "sim2real", str(log)], capture_output=True,
+                            text=True, timeout=60)
+    assert report.returncode == 0, report.stderr
+    assert "joint_pos_from_nominal" in report.stdout
+
+
+def test_deploy_without_a_device_is_one_clear_line(tripod_bin, tmp_path):
+    out = subprocess.run(
+        [str(tripod_bin), "deploy", "--policy", "zero", "--port", str(tmp_path / "ttyUSB9"),
+         "--log", str(tmp_path / "run.mcap")], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 1
+    assert out.stderr.strip().count("\n") == 0, out.stderr
+    assert "ttyUSB9" in out.stderr and "No such file or directory" in out.stderr
