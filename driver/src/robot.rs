@@ -94,8 +94,13 @@ pub struct SafetyConfig {
     /// Platform tilt (angle between the gravity reading and the platform's down axis) beyond
     /// which the robot has fallen, rad (default: 0.8).
     pub max_tilt_rad: f64,
-    /// |goal - present position| of any joint, rad (default: 0.6).
+    /// |goal - present position| of any joint, rad (default: 0.6)...
     pub max_tracking_error_rad: f64,
+    /// ...for more than this many consecutive cycles (default: 10, 0.2 s at 50 Hz): a joint
+    /// blocked or dragged, not one lagging a step of its target. A position servo runs
+    /// behind its goal by design (its torque comes from the error): the walking policy's own
+    /// steps make 0.6-0.8 rad for a cycle or two in simulation.
+    pub max_tracking_error_cycles: u32,
     /// |present current| of any servo, A (default: 5.0: above the default motor's 4.5 A
     /// limit, which the servo's own limiter holds in normal work; beyond it the limiter or
     /// the current sensor has failed).
@@ -110,8 +115,12 @@ pub struct SafetyConfig {
     pub max_overruns: u32,
     /// Joint speed of the start-up ramp to the nominal pose, rad/s (default: 0.5).
     pub ramp_speed_rad_per_s: f64,
-    /// Joint target rate limit while running, rad/s (default: the motor preset's no-load
-    /// speed; 0 means that).
+    /// Joint target rate limit while running, rad/s (default: 0, meaning
+    /// [`TARGET_RATE_PER_NO_LOAD_SPEED`] times the motor preset's no-load speed). The target
+    /// must be free to lead the joint: a position servo's torque comes from the error, and a
+    /// target held to the joint's own top speed starves it (measured on the HIL robot, the
+    /// main job's walking policy: 45% of its simulated speed at 1x, 89% at 4x, 105%
+    /// unlimited).
     pub max_target_rate_rad_per_s: f64,
     /// Time to hold the measured pose with torque on before the ramp, s (default: 0.5).
     pub hold_secs: f64,
@@ -122,6 +131,7 @@ impl Default for SafetyConfig {
         Self {
             max_tilt_rad: 0.8,
             max_tracking_error_rad: 0.6,
+            max_tracking_error_cycles: 10,
             max_current_a: 5.0,
             max_temperature_c: 70.0,
             max_missed_cycles: 1,
@@ -133,6 +143,9 @@ impl Default for SafetyConfig {
         }
     }
 }
+
+/// The default target rate limit, as a multiple of the motor's no-load speed.
+pub const TARGET_RATE_PER_NO_LOAD_SPEED: f64 = 4.0;
 
 /// The robot description (`robot.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

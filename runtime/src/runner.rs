@@ -289,7 +289,8 @@ impl<'a> Loop<'a> {
         let max_rate = if self.desc.safety.max_target_rate_rad_per_s > 0.0 {
             self.desc.safety.max_target_rate_rad_per_s
         } else {
-            self.cfg.motor.no_load_speed_rad_per_s()
+            tripod_driver::robot::TARGET_RATE_PER_NO_LOAD_SPEED
+                * self.cfg.motor.no_load_speed_rad_per_s()
         };
         let mut obs = vec![0.0f32; self.layout_dim];
         let mut action = [0.0f32; NUM_JOINTS];

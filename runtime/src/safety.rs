@@ -173,6 +173,7 @@ impl fmt::Display for StopReason {
 pub struct Monitor {
     cfg: SafetyConfig,
     missed: [u32; NUM_JOINTS + 1],
+    tracking: [u32; NUM_JOINTS],
     overruns: u32,
 }
 
@@ -182,6 +183,7 @@ impl Monitor {
         Self {
             cfg,
             missed: [0; NUM_JOINTS + 1],
+            tracking: [0; NUM_JOINTS],
             overruns: 0,
         }
     }
@@ -238,7 +240,13 @@ impl Monitor {
             }
             if let Some(t) = targets_rad {
                 let e = (t[j] - s.position_rad).abs();
-                if e > c.max_tracking_error_rad {
+                let over = &mut self.tracking[j];
+                *over = if e > c.max_tracking_error_rad {
+                    *over + 1
+                } else {
+                    0
+                };
+                if *over > c.max_tracking_error_cycles {
                     return Some(StopReason::TrackingError {
                         joint: j,
                         error_rad: e,
@@ -361,12 +369,35 @@ mod tests {
             let mut m = Monitor::new(cfg.clone());
             let mut r = healthy();
             break_it(&mut r);
+            // A tracking error stops once it has lasted its cycles; the rest at once.
+            let cycles = if what == "tracking" {
+                cfg.max_tracking_error_cycles
+            } else {
+                0
+            };
+            for k in 0..cycles {
+                assert_eq!(m.check(&r, Some(&[0.0; 9])), None, "{what}: cycle {k}");
+            }
             let reason = m.check(&r, Some(&[0.0; 9])).expect(what);
             assert!(reason.to_string().contains(what), "{what}: {reason}");
         }
         let mut m = Monitor::new(cfg);
         assert_eq!(m.timing(0.05), None);
         assert!(matches!(m.timing(0.05), Some(StopReason::Overrun { .. })));
+    }
+
+    #[test]
+    fn a_tracking_error_that_recovers_does_not_stop() {
+        let cfg = SafetyConfig::default();
+        let mut m = Monitor::new(cfg.clone());
+        let mut lagging = healthy();
+        lagging.servos[0].as_mut().unwrap().position_rad = 0.9;
+        for _ in 0..3 {
+            for _ in 0..cfg.max_tracking_error_cycles {
+                assert_eq!(m.check(&lagging, Some(&[0.0; 9])), None);
+            }
+            assert_eq!(m.check(&healthy(), Some(&[0.0; 9])), None);
+        }
     }
 
     #[test]
