@@ -151,6 +151,9 @@ pub trait RobotBus: Send {
     fn torque_enabled(&mut self) -> [Option<bool>; NUM_JOINTS];
 }
 
+/// How many times a single-device instruction is sent while it gets no reply.
+pub const SINGLE_ATTEMPTS: usize = 3;
+
 /// Counters of what the bus met.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BusStats {
@@ -287,12 +290,26 @@ impl<T: Transport> Protocol2Bus<T> {
         Ok(reply)
     }
 
+    /// One instruction to one device and its reply. Sent up to [`SINGLE_ATTEMPTS`] times
+    /// while no reply comes: these are bring-up and configuration transactions (check,
+    /// Verify), where a host or adapter hiccup must not fail the start. The cycle's sync
+    /// read is sent once; the safety monitor counts its misses.
     fn single(&mut self, packet: &Packet, data_len: usize) -> Result<Packet> {
+        self.single_tries(packet, data_len, SINGLE_ATTEMPTS)
+    }
+
+    fn single_tries(&mut self, packet: &Packet, data_len: usize, tries: usize) -> Result<Packet> {
         let id = packet.id;
-        let reply = self
-            .transact(packet, &[id], protocol::OVERHEAD_BYTES + 1 + data_len)?
-            .pop()
-            .flatten();
+        let mut reply = None;
+        for _ in 0..tries {
+            reply = self
+                .transact(packet, &[id], protocol::OVERHEAD_BYTES + 1 + data_len)?
+                .pop()
+                .flatten();
+            if reply.is_some() {
+                break;
+            }
+        }
         self.checked(id, reply, data_len)
     }
 
@@ -531,9 +548,11 @@ impl<T: Transport> RobotBus for Protocol2Bus<T> {
         }
         let id = self.desc.hub.id;
         let item = hub::SENSOR_BLOCK;
-        match self.single(
+        // Once: a cycle has no time for a second try.
+        match self.single_tries(
             &Packet::read(id, item.address, item.size),
             item.size as usize,
+            1,
         ) {
             Ok(p) => out.hub = Some(hub_block(p.data(), p.error() & status_error::ALERT != 0)),
             Err(e) => out.errors.push(e.to_string()),
