@@ -65,3 +65,26 @@ def test_deploy_without_a_device_is_one_clear_line(tripod_bin, tmp_path):
     assert out.returncode == 1
     assert out.stderr.strip().count("\n") == 0, out.stderr
     assert "ttyUSB9" in out.stderr and "No such file or directory" in out.stderr
+
+
+def test_bring_up_check_then_calibrate(tripod_bin, hil, tmp_path):
+    port, config, proc = hil
+    check = subprocess.run([str(tripod_bin), "check", "--port", port], capture_output=True,
+                           text=True, timeout=30)
+    assert check.returncode == 0, check.stderr
+    rows = [l.split() for l in check.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows][-1] == "hub" and len(rows) == 10
+    assert all(r[2] == "1120" for r in rows[:9])  # XM540-W270
+    robot = tmp_path / "robot.toml"
+    cal = subprocess.run(
+        [str(tripod_bin), "calibrate", "--port", port, "--pose", "nominal", "--config",
+         str(config), "--out", str(robot)], capture_output=True, text=True, timeout=30)
+    assert cal.returncode == 0, cal.stderr
+    assert "zero_offset_rad" in robot.read_text()
+    # With the offsets, the robot (held still, torque off) reads its nominal pose.
+    check = subprocess.run([str(tripod_bin), "check", "--robot", str(robot), "--port", port],
+                           capture_output=True, text=True, timeout=30)
+    assert check.returncode == 0, check.stderr
+    pos = [float(l.split()[8]) for l in check.stdout.splitlines()[1:10]]
+    nominal = [0.0, 0.5236, 1.0472] * 3
+    assert np.allclose(pos, nominal, atol=2e-3), pos
