@@ -33,10 +33,10 @@ impl Transport for serial2::SerialPort {
         self.write_all(bytes)
     }
     fn receive(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
-        let Some(left) = deadline.checked_duration_since(Instant::now()) else {
-            return Ok(0);
-        };
-        self.set_read_timeout(left.max(Duration::from_micros(50)))?;
+        // serial2 waits in whole ms: round up, so a wait never ends before the deadline;
+        // past it, take what has already arrived (a zero wait).
+        let left = deadline.saturating_duration_since(Instant::now());
+        self.set_read_timeout(Duration::from_millis(left.as_micros().div_ceil(1000) as u64))?;
         match self.read(buf) {
             Ok(n) => Ok(n),
             Err(e)
@@ -165,6 +165,8 @@ pub struct BusStats {
     pub crc_errors: u64,
     /// Bytes skipped as noise.
     pub garbage_bytes: u64,
+    /// Replies of the wrong shape for the instruction sent: late ones to an earlier one.
+    pub stale_replies: u64,
 }
 
 /// Protocol 2.0 over a [`Transport`], with the robot description's IDs and units.
@@ -174,7 +176,13 @@ pub struct Protocol2Bus<T: Transport> {
     desc: RobotDescription,
     stats: BusStats,
     buf: Vec<u8>,
+    /// The return delay the servos may have, s: the factory one until Verify has written
+    /// the description's to every servo (`check` and `calibrate` run before it).
+    return_delay_secs: f64,
 }
+
+/// The X series' factory return delay (250 units of 2 us), s.
+pub const FACTORY_RETURN_DELAY_SECS: f64 = 250.0 * table::RETURN_DELAY_SECS_PER_UNIT;
 
 impl Protocol2Bus<serial2::SerialPort> {
     /// Opens `path` at the description's baud rate (8N1, raw).
@@ -198,6 +206,7 @@ impl<T: Transport> Protocol2Bus<T> {
             desc,
             stats: BusStats::default(),
             buf: vec![0; 4096],
+            return_delay_secs: FACTORY_RETURN_DELAY_SECS,
         }
     }
 
@@ -211,16 +220,18 @@ impl<T: Transport> Protocol2Bus<T> {
         self.stats
     }
 
-    /// Sends `packet` and collects the status replies of `expect` (IDs), matched by ID,
-    /// until all have answered or the deadline passes: the wire time of the request and of
-    /// the replies (`reply_bytes` each) plus the reply timeout. Entry `k` is `expect[k]`'s
-    /// reply, `None` if it did not come.
+    /// Sends `packet` and collects the status replies of `expect` (IDs), matched by ID and
+    /// shape (`data_len` data bytes, or an error status), until all have answered or the
+    /// deadline passes: the wire time of the request and of the replies plus the reply
+    /// timeout. A reply of another shape is a late one to an earlier instruction, skipped.
+    /// Entry `k` is `expect[k]`'s reply, `None` if it did not come.
     pub fn transact(
         &mut self,
         packet: &Packet,
         expect: &[u8],
-        reply_bytes: usize,
+        data_len: usize,
     ) -> Result<Vec<Option<Packet>>> {
+        let reply_bytes = protocol::OVERHEAD_BYTES + 1 + data_len;
         let wire = packet.encode();
         self.port.discard_input()?;
         self.decoder.clear();
@@ -231,7 +242,7 @@ impl<T: Transport> Protocol2Bus<T> {
             return Ok(replies);
         }
         let baud = self.desc.bus.baud_rate;
-        let delay = self.desc.bus.return_delay_us as f64 * 1e-6;
+        let delay = self.return_delay_secs;
         let secs = protocol::wire_time_secs(wire.len() + expect.len() * reply_bytes, baud)
             + expect.len() as f64 * delay
             + self.desc.bus.reply_timeout_ms * 1e-3;
@@ -240,12 +251,21 @@ impl<T: Transport> Protocol2Bus<T> {
         while left > 0 {
             let n = self.port.receive(&mut self.buf, deadline)?;
             if n == 0 {
-                break;
+                if Instant::now() >= deadline {
+                    break;
+                }
+                continue;
             }
             self.decoder.push(&self.buf[..n]);
             while let Some(r) = self.decoder.next() {
                 match r {
                     Ok(p) if p.instruction == instruction::STATUS => {
+                        let shaped = p.data().len() == data_len
+                            || p.error() & status_error::NUMBER_MASK != 0;
+                        if !shaped {
+                            self.stats.stale_replies += 1;
+                            continue;
+                        }
                         if let Some(k) = expect.iter().position(|&id| id == p.id) {
                             if replies[k].is_none() {
                                 left -= 1;
@@ -302,10 +322,7 @@ impl<T: Transport> Protocol2Bus<T> {
         let id = packet.id;
         let mut reply = None;
         for _ in 0..tries {
-            reply = self
-                .transact(packet, &[id], protocol::OVERHEAD_BYTES + 1 + data_len)?
-                .pop()
-                .flatten();
+            reply = self.transact(packet, &[id], data_len)?.pop().flatten();
             if reply.is_some() {
                 break;
             }
@@ -353,11 +370,7 @@ impl<T: Transport> Protocol2Bus<T> {
     /// Sync Read of `item` from `ids`: each entry the device's data, or why not.
     pub fn sync_read(&mut self, ids: &[u8], item: Item) -> Result<Vec<Result<Packet>>> {
         let packet = Packet::sync_read(item.address, item.size, ids);
-        let replies = self.transact(
-            &packet,
-            ids,
-            protocol::OVERHEAD_BYTES + 1 + item.size as usize,
-        )?;
+        let replies = self.transact(&packet, ids, item.size as usize)?;
         Ok(ids
             .iter()
             .zip(replies)
@@ -525,6 +538,7 @@ impl<T: Transport> RobotBus for Protocol2Bus<T> {
                 });
             }
         }
+        self.return_delay_secs = bus.return_delay_us as f64 * 1e-6;
         Ok(())
     }
 
