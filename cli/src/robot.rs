@@ -62,8 +62,12 @@ pub fn serve_hil(
     let x = s.map_or(0.0, |s| s.world_from_base.translation.vector.x);
     let y = s.map_or(0.0, |s| s.world_from_base.translation.vector.y);
     let t = s.map_or(0.0, |s| s.time_secs);
+    let v = sim.mean_velocity().unwrap_or([0.0; 3]);
     eprintln!(
-        "tripod hil: {answered} instructions answered; simulated {t:.2} s, platform at x {x:.3} m, y {y:.3} m{}",
+        "tripod hil: {answered} instructions answered; simulated {t:.2} s, platform at x {x:.3} m, y {y:.3} m; mean forward {:.4} m/s, lateral {:.4} m/s, yaw rate {:.4} rad/s{}",
+        v[0],
+        v[1],
+        v[2],
         if sim.fallen() { " (fallen)" } else { "" }
     );
     Ok(0)

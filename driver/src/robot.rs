@@ -39,8 +39,13 @@ pub struct BusConfig {
     /// Bus watchdog the servos are set to, ms, a multiple of 20 in 20..=2540: a servo whose
     /// host stops writing stops itself (default: 100).
     pub watchdog_ms: u32,
-    /// Deadline for a reply after the last byte of an instruction, ms (default: 4). A device
-    /// that misses it is counted missing for that cycle.
+    /// Slack for the replies of an instruction beyond their wire time and return delay, ms
+    /// (default: 4). A device that misses it is counted missing for that cycle. It covers
+    /// the host's scheduling and the adapter's latency, and bounds the cycle: with every
+    /// reply missing a cycle's bus work takes 13.5 ms at 4 ms (17.5 ms at 6, too close to
+    /// 20 ms). On this project's 2-core machine without real-time priority the bus work
+    /// took 4 ms at the median and up to 10 ms, and about one 20 s run in 16 lost a
+    /// servo's reply two cycles running: a SafeStop, as it must be.
     pub reply_timeout_ms: f64,
 }
 

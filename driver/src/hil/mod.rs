@@ -119,6 +119,19 @@ pub struct HilRobot {
     terms: Vec<f32>,
     pushed: Vec<bool>,
     fallen: bool,
+    /// Sums of forward, lateral velocity (heading frame) and yaw rate over the steps run.
+    velocity_sums: [f64; 3],
+    steps_run: u64,
+}
+
+/// The env's info fields averaged over the run.
+const VELOCITY_FIELDS: [&str; 3] = ["forward_velocity", "lateral_velocity", "yaw_rate"];
+
+fn info_index(name: &str) -> usize {
+    tripod_env::INFO_FIELDS
+        .iter()
+        .position(|(n, _)| *n == name)
+        .expect("the env reports it")
 }
 
 /// Ambient and starting temperature of the servos, deg C.
@@ -164,6 +177,8 @@ impl HilRobot {
             terms,
             pushed: vec![false; n],
             fallen: false,
+            velocity_sums: [0.0; 3],
+            steps_run: 0,
         };
         robot.publish();
         Ok(robot)
@@ -182,6 +197,12 @@ impl HilRobot {
     /// Whether physics runs (torque came on at every servo).
     pub fn started(&self) -> bool {
         self.started_secs.is_some()
+    }
+
+    /// Mean forward and lateral velocity (heading frame, m/s) and yaw rate (rad/s) over the
+    /// control steps simulated so far, `None` before the first.
+    pub fn mean_velocity(&self) -> Option<[f64; 3]> {
+        (self.steps_run > 0).then(|| self.velocity_sums.map(|s| s / self.steps_run as f64))
     }
 
     /// Whether the simulated robot has fallen (physics holds its last state).
@@ -246,7 +267,13 @@ impl HilRobot {
             .env
             .step_motor_commands(&commands, push, &mut self.obs, &mut self.terms)
         {
-            Ok(o) if !(o.terminated || o.truncated) => {}
+            Ok(o) if !(o.terminated || o.truncated) => {
+                let info = self.env.info();
+                for (sum, name) in self.velocity_sums.iter_mut().zip(VELOCITY_FIELDS) {
+                    *sum += info[info_index(name)];
+                }
+                self.steps_run += 1;
+            }
             _ => self.fallen = true,
         }
         // Servo heating: first order towards ambient + k i^2 (2 min time constant), plus
