@@ -26,6 +26,16 @@ fn real_time() -> std::sync::MutexGuard<'static, ()> {
     REAL_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The description the runtime runs with here: the defaults, but deadline overruns tolerated.
+/// The test host is shared and not real-time (stalls of 40-90 ms were seen under the full
+/// suite), and these tests are about the bus and the faults; the overrun check itself is
+/// tested in `tripod_runtime::safety`.
+fn runtime_description() -> RobotDescription {
+    let mut d = RobotDescription::default();
+    d.safety.max_overruns = u32::MAX;
+    d
+}
+
 /// A HIL robot served on a fresh pty from its own thread.
 struct Served {
     path: std::path::PathBuf,
@@ -192,7 +202,7 @@ fn deploy(
     secs: f64,
     log: Option<std::path::PathBuf>,
 ) -> tripod_runtime::RunReport {
-    let desc = RobotDescription::default();
+    let desc = runtime_description();
     let spec = LoadedSpec::load(spec.parse::<PolicySpec>().unwrap()).unwrap();
     let mut policy = spec.single(cfg, 0).unwrap();
     let mut bus = Protocol2Bus::open(&served.path, &desc).unwrap();
@@ -394,7 +404,7 @@ fn dry_run_never_enables_torque() {
     let _turn = real_time();
     let cfg = walk_config();
     let served = Served::start(&cfg, 0, vec![]);
-    let desc = RobotDescription::default();
+    let desc = runtime_description();
     let mut bus = Protocol2Bus::open(&served.path, &desc).unwrap();
     let mut policy = LoadedSpec::load("zero".parse().unwrap())
         .unwrap()
