@@ -8,6 +8,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup-python.sh
 run="runs/main-$(date +%Y%m%d-%H%M%S)"
-.venv/bin/python -m tripod_gym train --task walk --algo ppo --timesteps 1000000 \
+.venv/bin/python -m tripod_gym train --task walk --algo ppo \
     --record-episodes 16 --run-dir "$run" "$@"
 echo "results: $run (policy.onnx: the exported policy; model.zip, vecnormalize.pkl, learning_curve.png, rollouts.mcap)"

@@ -448,10 +448,13 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
     bar.finish_and_clear();
     let steps = rec.steps();
     let completed = rec.episodes_completed();
+    // Envs still in an episode when the budget is reached: those episodes are in the files,
+    // ended there as truncated outside the env (`truncated_outside_env` when read back).
+    let cut_short = rec.episodes_running();
     let summary = rec.finish()?;
     let secs = t0.elapsed().as_secs_f64();
     println!(
-        "{completed} episodes, {} env steps in {secs:.1} s ({:.0} env steps/s); {} files, {:.1} MB on disk ({:.1} MB of messages), writer stalls {:.2} s",
+        "{completed} episodes (+{cut_short} cut short at the end, recorded as truncated outside the env), {} env steps in {secs:.1} s ({:.0} env steps/s); {} files, {:.1} MB on disk ({:.1} MB of messages), writer stalls {:.2} s",
         steps * a.envs as u64,
         steps as f64 * a.envs as f64 / secs,
         summary.files.len(),
@@ -465,6 +468,7 @@ fn rollout(a: RolloutArgs) -> Result<i32> {
     let report = serde_json::json!({
         "policy": policy.name(),
         "episodes": completed,
+        "episodes_cut_short": cut_short,
         "env_steps": steps * a.envs as u64,
         "wall_secs": secs,
         "env_steps_per_sec": steps as f64 * a.envs as f64 / secs,

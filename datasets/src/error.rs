@@ -118,6 +118,31 @@ impl Error {
         }
     }
 
+    /// A file that the MCAP reader refused, described for its user: what is wrong in words,
+    /// and, where the file may be intact up to a point, how to get that part back.
+    pub(crate) fn damaged(path: &std::path::Path, e: &mcap::McapError) -> Self {
+        use mcap::McapError as M;
+        let what = match e {
+            M::BadMagic => "it does not begin or end with MCAP's magic bytes".to_string(),
+            M::BadFooter | M::UnexpectedEof => {
+                "it ends in the middle of a record (the file was cut short, or its end is damaged)"
+                    .to_string()
+            }
+            M::BadChunkCrc { .. } | M::BadDataCrc { .. } | M::BadSummaryCrc { .. } => {
+                format!("a checksum does not match, so bytes were changed ({e})")
+            }
+            M::RecordTooLarge { opcode, len } => format!(
+                "a record (opcode {opcode:#04x}) claims {len} bytes: the bytes around it are damaged"
+            ),
+            M::Parse(p) => format!("a record does not parse ({})", one_line(&p.to_string())),
+            e => format!("a record is malformed ({e})"),
+        };
+        Error::Mcap {
+            path: path.to_path_buf(),
+            message: format!("{what}; {}", recover_hint(path)),
+        }
+    }
+
     /// Maps an MCAP writer error for `path`: I/O failures (a full disk, a closed file) become
     /// [`Error::Io`], the rest [`Error::Mcap`].
     pub(crate) fn mcap_write(
@@ -135,6 +160,41 @@ impl Error {
             message: message.into(),
         }
     }
+}
+
+/// How to get back the intact part of a damaged recording.
+pub(crate) fn recover_hint(path: &std::path::Path) -> String {
+    format!(
+        "`tripod recover {} FIXED.mcap` keeps every intact chunk",
+        path.display()
+    )
+}
+
+/// binrw's messages span lines (a boxed, coloured backtrace of the fields being read); the
+/// first frame says what failed.
+fn one_line(s: &str) -> String {
+    // Drop ANSI colour sequences (ESC [ ... letter).
+    let mut plain = String::with_capacity(s.len());
+    let mut chars = s.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            plain.push(c);
+        }
+    }
+    plain
+        .lines()
+        .map(|l| l.trim_matches(|c: char| !c.is_ascii_alphanumeric()))
+        .map(|l| l.trim_start_matches(|c: char| c.is_ascii_digit() || c == ':' || c == ' '))
+        .map(|l| l.strip_prefix("Error: ").unwrap_or(l))
+        .find(|l| !l.is_empty() && !l.starts_with("Backtrace"))
+        .unwrap_or("no detail")
+        .to_string()
 }
 
 /// Result alias of this crate.

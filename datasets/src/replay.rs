@@ -185,7 +185,8 @@ pub fn replay_episode(
                 t + 1,
                 &[
                     flag(ep.terminations[t]),
-                    flag(ep.truncations[t]),
+                    // Cut short outside the env: the env itself did not truncate.
+                    flag(ep.truncations[t] && !(ep.truncated_outside_env && t + 1 == ep.len())),
                     flag(ep.physics_faults[t]),
                 ],
                 &[

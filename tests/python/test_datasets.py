@@ -19,7 +19,7 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from tripod_gym import TripodVectorEnv
 from tripod_gym.datasets import load_episodes, read_info, recover, replay, to_minari
-from tripod_gym.errors import (CorruptRecordingError, RecordingVersionError, TripodError,
+from tripod_gym.errors import (CorruptRecordingError, IncompleteEpisodesWarning, RecordingVersionError, TripodError,
                                TripodIOError)
 from tripod_gym.sb3 import TripodVecEnv
 
@@ -170,7 +170,13 @@ def test_load_episodes_equals_the_official_decoder(tmp_path: Path) -> None:
         np.testing.assert_array_equal(ep.actions, act)
         np.testing.assert_array_equal(ep.rewards, rew)
         np.testing.assert_array_equal(ep.terminations, term.astype(bool))
-        np.testing.assert_array_equal(ep.truncations, trunc.astype(bool))
+        # The episode still running at stop_recording ends there: its last step is marked
+        # truncated, though the env did not truncate it.
+        trunc = trunc.astype(bool)
+        if ep.truncated_outside_env:
+            assert not trunc[-1]
+            trunc[-1] = True
+        np.testing.assert_array_equal(ep.truncations, trunc)
         for j, name in enumerate(info["reward_terms"]):
             np.testing.assert_array_equal(ep.infos[f"reward_{name}"][1:], terms[:, j], err_msg=name)
         for j, name in enumerate(info["info_fields"]):
@@ -178,16 +184,29 @@ def test_load_episodes_equals_the_official_decoder(tmp_path: Path) -> None:
             assert ep.infos[name].flags["C_CONTIGUOUS"]
 
 
-def test_shards_of_different_recordings_are_refused(tmp_path: Path) -> None:
+def test_a_list_of_different_recordings_loads_each_with_its_layout(tmp_path: Path) -> None:
     _record(tmp_path / "a.mcap", task="walk", n=2, steps=30)
-    _record(tmp_path / "b.mcap", task="lift-leg", n=2, steps=30)
-    with pytest.raises(CorruptRecordingError, match="not shards of one recording"):
-        list(load_episodes([tmp_path / "a.mcap", tmp_path / "b.mcap"]))
+    _record(tmp_path / "b.mcap", task="lift-leg", n=3, steps=30)
+    eps = list(load_episodes([tmp_path / "a.mcap", tmp_path / "b.mcap"]))
+    a = [e for e in eps if e.path.endswith("a.mcap")]
+    b = [e for e in eps if e.path.endswith("b.mcap")]
+    assert a and b and len(a) + len(b) == len(eps)
+    assert all("reward_lin_vel_tracking" in e.infos for e in a)
+    assert all("reward_foot_clearance" in e.infos and "reward_lin_vel_tracking" not in e.infos for e in b)
+    assert max(e.env_index for e in b) == 2
+    # A folder is one recording's shards: two recordings in one are refused.
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for name in ("a", "b"):
+        (mixed / f"{name}.mcap").write_bytes((tmp_path / f"{name}.mcap").read_bytes())
+    with pytest.raises(CorruptRecordingError, match="another recording"):
+        replay(mixed, 0)
 
 
 def test_single_gymnasium_env_records_loads_and_replays(tmp_path: Path) -> None:
     """A plain gymnasium Env records as a vector of one without autoreset: the episodes read
-    back are what it returned, a reset mid-episode drops that episode, and replay matches."""
+    back are what it returned, a reset mid-episode ends that episode (truncated outside the
+    env, with its steps), and replay matches."""
     import gymnasium as gym
 
     import tripod_gym  # noqa: F401  (registers the envs)
@@ -208,16 +227,17 @@ def test_single_gymnasium_env_records_loads_and_replays(tmp_path: Path) -> None:
             rows.append(obs.copy())
             acts.append(a)
             rews.append(r)
-            if term or trunc:
+            if term or trunc or (ep == 0 and len(acts) == 5):
                 done_eps.append((100 + ep, np.stack(rows), np.stack(acts), np.array(rews, np.float32)))
                 break
     stats = env.recording_stats()
-    assert stats is not None and stats["episodes"] == len(done_eps) == 3
+    assert stats is not None and stats["episodes"] == len(done_eps) == 4
     summary = env.stop_recording()
-    assert summary["files"] == [str(path)] and not env.recording
+    assert summary is not None and summary["files"] == [str(path)] and not env.recording
     info = read_info(path)
     assert info["num_envs"] == 1 and info["autoreset_mode"] == "Disabled"
     eps = list(load_episodes(path))
+    assert [e.truncated_outside_env for e in eps] == [True, False, False, False]
     assert [e.seed for e in eps] == [s for s, *_ in done_eps]
     for ep, (seed, obs, act, rew) in zip(eps, done_eps):
         assert ep.env_index == 0
@@ -270,7 +290,8 @@ def test_foxglove_scene_and_transforms_describe_the_robot(tmp_path: Path) -> Non
         scenes = [m for _, _, _, m in reader.iter_decoded_messages(topics=["/env0/scene"])]
         joints = [m for _, _, _, m in reader.iter_decoded_messages(topics=["/env0/joint_states"])]
         attachments = {a.name: a for a in reader.iter_attachments()}
-    assert len(tfs[0].transforms) == 10
+    assert len(tfs[0].transforms) == 11  # the env's origin, then its ten links
+    assert tfs[0].transforms[0].child_frame_id == "env0/world"
     assert {t.child_frame_id for t in tfs[0].transforms} >= {"env0/platform", "env0/leg_c_shank"}
     # The platform stands at its reset height above the ground.
     platform = next(t for t in tfs[0].transforms if t.child_frame_id == "env0/platform")
@@ -383,7 +404,9 @@ def test_hard_kill_is_recoverable_losing_at_most_the_last_chunk(tmp_path: Path, 
     r = subprocess.run([str(tripod_bin), "recover", str(damaged), "--out", str(fixed)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    eps = list(load_episodes(fixed))
+    # The episodes running when the writer was killed are counted, not dropped silently.
+    with pytest.warns(IncompleteEpisodesWarning, match="did not end"):
+        eps = list(load_episodes(fixed))
     assert len(eps) > 0
     report = recover(damaged, tmp_path / "again.mcap")
     assert report["chunks"] >= 3 and not report["input_was_complete"]

@@ -74,8 +74,22 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
                         capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-3000:]
     assert "falls per episode" in ev.stdout and "forward velocity" in ev.stdout
-    stats = json.loads((run / "evaluation.json").read_text())
-    assert stats["episodes"] == 3 and stats["mean_length"] <= 40
+    # Each evaluation has its own file: the main job's evaluation.json is not overwritten.
+    assert json.loads((run / "evaluation.json").read_text())["episodes"] == 2
+    own = run / "evaluation-deterministic-3ep-seed123456.json"
+    stats = json.loads(own.read_text())
+    assert stats["episodes"] == 3 and stats["mean_length"] <= 40 and str(own) in ev.stdout
+    # The same evaluation again is refused (nothing is overwritten unasked), then forced.
+    again = [sys.executable, "-m", "tripod_gym", "evaluate", str(run), "--episodes", "3",
+             "--n-envs", "3"]
+    ev = subprocess.run(again, capture_output=True, text=True, timeout=600)
+    assert ev.returncode == 1 and "exists" in ev.stderr and "--force" in ev.stderr, ev.stderr
+    assert "Traceback" not in ev.stderr
+    ev = subprocess.run(again + ["--force"], capture_output=True, text=True, timeout=600)
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    forced = json.loads(own.read_text())
+    assert "recording" not in forced, "the forced run recorded nothing"
+    assert forced == {k: v for k, v in stats.items() if k != "recording"}, "seeded: same numbers"
     # The recorded evaluation episodes: the exported policy, fed the recorded (raw)
     # observations, gives the recorded actions, and each episode replays bit for bit.
     from tripod_gym import policies

@@ -1,7 +1,9 @@
 //! Recording contracts: what the recorder writes is exactly what the env produced, every
 //! recorded episode replays bit for bit (all tasks, both autoreset modes, seeded and
 //! continued resets, both backends), shards split episodes without losing any, bad files give
-//! errors naming the file, and a killed writer's file is recoverable.
+//! errors naming the file (and how to recover them), a killed writer's file is recoverable,
+//! episodes ended from outside the env keep their steps, and random damage to a file is a
+//! typed error or the original data.
 
 // Legs, joints and envs index several parallel arrays at once; an index reads best there.
 #![allow(clippy::needless_range_loop)]
@@ -106,9 +108,10 @@ fn recorded_arrays_are_what_the_env_produced() {
             rec.message_counts["/env3/transforms"],
             rec.message_counts["/env0/transforms"]
         );
-        // Three 40-step episodes per env end within 130 steps; the fourth is incomplete.
-        assert_eq!(rec.episodes.len(), 3 * NUM_ENVS, "{mode:?}");
-        assert_eq!(rec.incomplete_episodes, NUM_ENVS);
+        // Three 40-step episodes per env end within 130 steps; the fourth, still running at
+        // `finish`, ends there, truncated outside the env, with the steps it took.
+        assert_eq!(rec.episodes.len(), 4 * NUM_ENVS, "{mode:?}");
+        assert_eq!(rec.incomplete_episodes, 0);
         let d = rec.info.observation_dim;
         for i in 0..NUM_ENVS {
             let mut eps: Vec<_> = rec.episodes.iter().filter(|e| e.env_index == i).collect();
@@ -120,7 +123,18 @@ fn recorded_arrays_are_what_the_env_produced() {
             let act: Vec<f32> = eps.iter().flat_map(|e| e.actions.clone()).collect();
             let rew: Vec<f32> = eps.iter().flat_map(|e| e.rewards.clone()).collect();
             let n = rew.len();
-            assert_eq!(n, 120);
+            // Every transition taken is in the file: 130 steps less the next-step resets.
+            let resets = if mode == AutoresetMode::NextStep {
+                3
+            } else {
+                0
+            };
+            assert_eq!(n, 130 - resets);
+            assert_eq!(n, truth[i].2.len());
+            let last = eps.last().unwrap();
+            assert!(last.truncated_outside_env && last.end.truncated && !last.end.terminated);
+            assert_eq!(last.truncations.last(), Some(&true));
+            assert!(eps[..3].iter().all(|e| !e.truncated_outside_env));
             assert_eq!(
                 obs,
                 truth[i].0[..n * d],
@@ -148,7 +162,15 @@ fn every_episode_replays_bit_for_bit_for_all_tasks_and_both_backends() {
         let path = dir.path().join(format!("{task:?}-{backend:?}.mcap"));
         record(&path, config(task, backend), mode, 90, WriterOptions::new());
         let rec = read_recording(&path).unwrap();
-        assert_eq!(rec.episodes.len(), 2 * NUM_ENVS);
+        // Two full episodes per env and the third, cut short by `finish`: it replays too.
+        assert_eq!(rec.episodes.len(), 3 * NUM_ENVS);
+        assert_eq!(
+            rec.episodes
+                .iter()
+                .filter(|e| e.truncated_outside_env)
+                .count(),
+            NUM_ENVS
+        );
         for ep in &rec.episodes {
             let out = dir.path().join("replay.mcap");
             let r = replay_episode(&rec, ep.episode_id, Some(&out)).unwrap();
@@ -431,4 +453,207 @@ fn zero_shard_limits_are_refused_before_any_file() {
     .err()
     .expect("a zero episode limit is refused");
     assert!(e.to_string().contains("shard_max_episodes"), "{e}");
+}
+
+#[test]
+fn episodes_cut_short_outside_the_env_end_truncated_with_their_steps() {
+    // A wrapper's time limit, a reset mid-episode and the end of the recording all end an
+    // episode from outside the env: each is recorded, truncated, with every step it took.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cut.mcap");
+    let cfg = config(TaskKind::Stand, Backend::Reduced);
+    let mut vec = VecEnv::new(cfg, 2, Some(1), AutoresetMode::Disabled).unwrap();
+    let mut rec = Recorder::new(
+        WriterOptions::new().create(&path).unwrap(),
+        &vec,
+        RecorderOptions::new(),
+    )
+    .unwrap();
+    let zeros = vec![0.0f32; 2 * NUM_JOINTS];
+    let step = |vec: &mut VecEnv, rec: &mut Recorder, n: usize| {
+        for _ in 0..n {
+            vec.step(&zeros).unwrap();
+            rec.record_step(vec, &zeros).unwrap();
+        }
+    };
+    vec.reset(Seeds::Base(3)).unwrap();
+    rec.record_reset(&vec, None, Seeds::Base(3)).unwrap();
+    step(&mut vec, &mut rec, 7);
+    // Env 1 is reset after 7 steps (a TimeLimit(7)); env 0 runs on.
+    let mask = [false, true];
+    vec.reset_masked(Some(&mask), Seeds::Continue).unwrap();
+    rec.record_reset(&vec, Some(&mask), Seeds::Continue)
+        .unwrap();
+    // Reset again at once: that episode took no step and holds no transition.
+    vec.reset_masked(Some(&mask), Seeds::Continue).unwrap();
+    rec.record_reset(&vec, Some(&mask), Seeds::Continue)
+        .unwrap();
+    step(&mut vec, &mut rec, 5);
+    rec.finish().unwrap();
+
+    let r = read_recording(&path).unwrap();
+    assert_eq!(r.incomplete_episodes, 0);
+    let mut got: Vec<(usize, usize)> = r.episodes.iter().map(|e| (e.env_index, e.len())).collect();
+    got.sort();
+    assert_eq!(got, [(0, 12), (1, 5), (1, 7)]);
+    for ep in &r.episodes {
+        assert!(ep.truncated_outside_env && ep.end.truncated && !ep.end.terminated);
+        assert_eq!(ep.truncations.last(), Some(&true));
+        assert!(ep.truncations[..ep.len() - 1].iter().all(|&t| !t));
+        // The env itself did not truncate, and replay agrees with it.
+        let report = replay_episode(&r, ep.episode_id, None).unwrap();
+        assert!(report.matches(), "{:?}", report.first_mismatch);
+    }
+}
+
+/// A 2- or 3-env recording of 12 zero-action steps in 5-step episodes.
+fn small_recording(path: &Path, num_envs: usize, writer: Option<WriterOptions>) -> WriteSummary {
+    let mut cfg = config(TaskKind::Stand, Backend::Reduced);
+    cfg.task.max_episode_steps = 5;
+    cfg.randomization.enabled = false;
+    let mut vec = VecEnv::new(cfg, num_envs, Some(1), AutoresetMode::SameStep).unwrap();
+    let writer = match writer {
+        None => WriterOptions::new().create(path).unwrap(),
+        Some(o) => o.create_shards(path, "rollout").unwrap(),
+    };
+    let mut rec = Recorder::new(writer, &vec, RecorderOptions::new().heavy_envs(vec![])).unwrap();
+    vec.reset(Seeds::Base(1)).unwrap();
+    rec.record_reset(&vec, None, Seeds::Base(1)).unwrap();
+    let zeros = vec![0.0f32; num_envs * NUM_JOINTS];
+    for _ in 0..12 {
+        vec.step(&zeros).unwrap();
+        rec.record_step(&vec, &zeros).unwrap();
+    }
+    rec.finish().unwrap()
+}
+
+#[test]
+fn a_list_of_recordings_reads_one_after_another_and_counts_what_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (two, three) = (dir.path().join("two.mcap"), dir.path().join("three.mcap"));
+    small_recording(&two, 2, None);
+    small_recording(&three, 3, None);
+    // Each has 3 episodes per env (5 + 5 + 2 steps, the last cut short by `finish`).
+    let mut reader = tripod_datasets::EpisodeReader::new();
+    let mut per_file = Vec::new();
+    for f in [&two, &three, &two] {
+        let eps = reader.read_file(f).unwrap();
+        per_file.push(eps.len());
+        // The layout reported is the file's own.
+        let n = if f == &three { 3 } else { 2 };
+        assert_eq!(reader.info().unwrap().0.num_envs, n);
+    }
+    assert_eq!(per_file, [6, 9, 6], "the same file twice is two recordings");
+    assert_eq!(reader.recordings(), 3);
+    assert_eq!(reader.incomplete_episodes(), 0);
+
+    // A folder is one recording: files of two are refused, naming the later file.
+    let mixed = dir.path().join("mixed");
+    std::fs::create_dir(&mixed).unwrap();
+    std::fs::copy(&two, mixed.join("a.mcap")).unwrap();
+    std::fs::copy(&three, mixed.join("b.mcap")).unwrap();
+    let e = read_recording(&mixed).expect_err("two recordings in one folder");
+    assert!(
+        e.to_string().contains("b.mcap") && e.to_string().contains("another recording"),
+        "{e}"
+    );
+
+    // Shards with the middle one missing: the episodes that spanned it are counted.
+    let shards = dir.path().join("shards");
+    let s = small_recording(
+        &shards,
+        2,
+        Some(WriterOptions::new().shard_max_bytes(Some(4_000))),
+    );
+    assert!(s.files.len() >= 3, "{} shards", s.files.len());
+    let full = read_recording(&shards).unwrap();
+    let mut reader = tripod_datasets::EpisodeReader::new();
+    let mut kept = 0;
+    for (k, f) in s.files.iter().enumerate() {
+        if k != 1 {
+            kept += reader.read_file(f).unwrap().len();
+        }
+    }
+    assert!(kept < full.episodes.len());
+    assert!(
+        reader.incomplete_episodes() > 0,
+        "{} files, kept {kept} of {}",
+        s.files.len(),
+        full.episodes.len()
+    );
+    assert_eq!(
+        reader.recordings(),
+        1,
+        "later shards continue the recording"
+    );
+}
+
+#[test]
+fn damaged_files_say_so_and_point_to_recover() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.mcap");
+    small_recording(&good, 2, None);
+    let len = std::fs::metadata(&good).unwrap().len() as usize;
+    let check = |name: &str, f: &dyn Fn(&mut Vec<u8>), want: &str, hint: bool| {
+        let p = dir.path().join(name);
+        corrupt_copy(&good, &p, f);
+        let msg = read_recording(&p).expect_err(name).to_string();
+        assert!(msg.contains(want), "{name}: {msg}");
+        assert_eq!(msg.contains("tripod recover"), hint, "{name}: {msg}");
+        assert!(
+            !msg.contains("Bad magic") && !msg.contains("opcode 192"),
+            "{msg}"
+        );
+    };
+    check("cut.mcap", &|b| b.truncate(len / 2), "cut short", true);
+    check("cut1.mcap", &|b| b.truncate(len - 1), "cut short", true);
+    check("empty.mcap", &|b| b.clear(), "empty", false);
+    check(
+        "text.mcap",
+        &|b| *b = b"PAR1 not mcap".to_vec(),
+        "not an MCAP file",
+        false,
+    );
+    // A changed byte in the metadata (no chunk CRC covers it): the data-section CRC does.
+    let bytes = std::fs::read(&good).unwrap();
+    let at = bytes
+        .windows(8)
+        .position(|w| w == b"num_envs")
+        .expect("the metadata names num_envs");
+    check("meta.mcap", &|b| b[at] ^= 0x20, "checksum", true);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+    /// Random damage to a recording's bytes: a typed error, or exactly the original episodes;
+    /// never a panic, never a different result.
+    #[test]
+    fn damaged_bytes_give_a_typed_error_or_the_same_episodes(
+        flips in proptest::collection::vec((0.0f64..1.0, 1u8..=255), 1..6),
+        cut in proptest::option::of(0.0f64..1.0),
+    ) {
+        let dir = tempfile::tempdir().unwrap();
+        let good = dir.path().join("good.mcap");
+        small_recording(&good, 2, None);
+        let original = read_recording(&good).unwrap().episodes;
+        let bad = dir.path().join("bad.mcap");
+        corrupt_copy(&good, &bad, |b| {
+            for &(at, x) in &flips {
+                let i = (at * b.len() as f64) as usize % b.len();
+                b[i] ^= x;
+            }
+            if let Some(c) = cut {
+                b.truncate((c * b.len() as f64) as usize);
+            }
+        });
+        match read_recording(&bad) {
+            Ok(r) => proptest::prop_assert_eq!(r.episodes, original),
+            Err(e) => proptest::prop_assert!(matches!(
+                e,
+                Error::Mcap { .. } | Error::Format { .. } | Error::Decode { .. }
+                    | Error::UnknownSchema { .. } | Error::Version { .. }
+            ), "{e}"),
+        }
+    }
 }

@@ -246,6 +246,7 @@ fn episode_dict<'py>(
     out.set_item("truncations", PyArray1::from_vec(py, e.truncations))?;
     out.set_item("physics_faults", PyArray1::from_vec(py, e.physics_faults))?;
     out.set_item("infos", array2(py, e.infos, ni))?;
+    out.set_item("truncated_outside_env", e.truncated_outside_env)?;
     Ok(out)
 }
 
@@ -316,8 +317,8 @@ impl EpisodeReader {
         })
     }
 
-    /// The first file's `(reward_terms, info_fields)`, which every later file matches (None
-    /// before a file was read).
+    /// The `(reward_terms, info_fields)` of the recording being read (None before a file was
+    /// read).
     #[getter]
     fn layout(&self) -> Option<(Vec<String>, Vec<String>)> {
         self.inner
@@ -325,7 +326,7 @@ impl EpisodeReader {
             .map(|(i, _)| (i.reward_terms.clone(), i.info_fields.clone()))
     }
 
-    /// Episodes begun and not ended in the files read so far.
+    /// Episodes that took steps and did not end in the files read so far.
     #[getter]
     fn incomplete_episodes(&self) -> usize {
         self.inner.incomplete_episodes()

@@ -79,6 +79,9 @@ impl RecorderOptions {
     }
 }
 
+/// Distance between the heavy envs' origins in the recording's `world` frame, m (along y).
+pub const HEAVY_ENV_SPACING_M: f64 = 2.0;
+
 pub(super) struct Heavy {
     pub(super) env: usize,
     pub(super) transforms: ChannelId,
@@ -181,6 +184,7 @@ impl Recorder {
             obs_dim: vec.observation_dim(),
             num_terms: vec.reward_terms().len(),
             dt_ns,
+            control_dt_secs: cfg.sim.control_dt_secs(),
             step: 0,
             next_episode_id: 0,
             episode_ids: vec![0; n],
@@ -198,30 +202,50 @@ impl Recorder {
         };
         let i = self.heavy[h].env;
         let ts = Some(timestamp(t));
-        let transforms = FrameTransforms {
-            transforms: state
-                .world_from_links
-                .iter()
-                .zip(LINK_NAMES)
-                .map(|(pose, name)| FrameTransform {
-                    timestamp: ts,
-                    parent_frame_id: "world".into(),
-                    child_frame_id: frame_name(i, name),
-                    translation: Some(vec3(pose)),
-                    rotation: Some(quat(pose)),
-                })
-                .collect(),
+        // Every env simulates its own world around the same origin; side by side in the
+        // shared `world` frame, the heavy envs stand in a row instead of on top of each other.
+        let origin = FrameTransform {
+            timestamp: ts,
+            parent_frame_id: "world".into(),
+            child_frame_id: frame_name(i, "world"),
+            translation: Some(Vector3 {
+                x: 0.0,
+                y: h as f64 * HEAVY_ENV_SPACING_M,
+                z: 0.0,
+            }),
+            rotation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
         };
+        let links = state
+            .world_from_links
+            .iter()
+            .zip(LINK_NAMES)
+            .map(|(pose, name)| FrameTransform {
+                timestamp: ts,
+                parent_frame_id: frame_name(i, "world"),
+                child_frame_id: frame_name(i, name),
+                translation: Some(vec3(pose)),
+                rotation: Some(quat(pose)),
+            });
+        let transforms = FrameTransforms {
+            transforms: std::iter::once(origin).chain(links).collect(),
+        };
+        // Time in the episode from its step count (a running sum of dt drifts: 19.9619...).
+        let time_secs = self.lengths[i] as f64 * self.control_dt_secs;
         let effort = env.joint_effort_nm();
         let joints = schema::JointStates {
-            time_secs: state.time_secs,
+            time_secs,
             name: JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
             position: state.joint_pos_rad.to_vec(),
             velocity: state.joint_vel_rad_per_s.to_vec(),
             effort: effort.to_vec(),
         };
         let feet = schema::FootForces {
-            time_secs: state.time_secs,
+            time_secs,
             normal_force_n: state.foot_normal_force_n.to_vec(),
             leg_load_n: state.leg_load_n.to_vec(),
             contact: env.readings().foot_contact.to_vec(),

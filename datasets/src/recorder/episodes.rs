@@ -5,8 +5,9 @@ use super::*;
 
 impl Recorder {
     /// Records a reset of the envs in `mask` (all when `None`) with `seeds`, as just given to
-    /// `VecEnv::reset_masked`. An episode still running in a reset env is dropped from the
-    /// dataset (it has no end).
+    /// `VecEnv::reset_masked`. An episode still running in a reset env ends here, truncated
+    /// outside the env (a wrapper's time limit, a `reset()` mid-episode), with the steps it
+    /// took; one that took no step is dropped (it holds no transition).
     pub fn record_reset(
         &mut self,
         vec: &impl RecordSource,
@@ -23,6 +24,7 @@ impl Recorder {
                 Seeds::Base(s) => Some(s.wrapping_add(i as u64)),
                 Seeds::List(s) => s.get(i).copied(),
             };
+            self.end_outside_env(i)?;
             let obs = &vec.buffers().observations[i * self.obs_dim..(i + 1) * self.obs_dim];
             let info = &vec.buffers().info[i * INFO_DIM..(i + 1) * INFO_DIM];
             self.start_episode(vec, i, seed, obs, info)?;
@@ -129,7 +131,8 @@ impl Recorder {
                 self.lengths[i] += 1;
                 self.returns[i] += b.rewards[i] as f64;
                 if b.terminated[i] || b.truncated[i] {
-                    self.end_episode(i, b.terminated[i], b.truncated[i], b.physics_fault[i])?;
+                    let flags = (b.terminated[i], b.truncated[i], b.physics_fault[i]);
+                    self.end_episode(i, flags, false)?;
                 }
             }
         }
@@ -158,12 +161,26 @@ impl Recorder {
         Ok(())
     }
 
+    /// Ends env `i`'s running episode, if it took a step, as truncated outside the env: its
+    /// end says truncated while its last step's flags do not (that is how readers tell).
+    pub(super) fn end_outside_env(&mut self, i: usize) -> Result<()> {
+        if !self.running[i] {
+            return Ok(());
+        }
+        if self.lengths[i] == 0 {
+            self.running[i] = false;
+            return Ok(());
+        }
+        self.end_episode(i, (false, true, false), true)
+    }
+
+    /// Ends env `i`'s episode with its last step's `(terminated, truncated, physics_fault)`;
+    /// `outside_env`: ended from outside the env instead.
     pub(super) fn end_episode(
         &mut self,
         i: usize,
-        terminated: bool,
-        truncated: bool,
-        fault: bool,
+        (terminated, truncated, fault): (bool, bool, bool),
+        outside_env: bool,
     ) -> Result<()> {
         self.running[i] = false;
         let msg = EpisodeEnd {
@@ -183,6 +200,8 @@ impl Recorder {
             "physics fault"
         } else if terminated {
             "terminated"
+        } else if outside_env {
+            "truncated outside the env"
         } else {
             "truncated"
         };

@@ -31,7 +31,7 @@ mod convert;
 mod episodes;
 mod single;
 
-pub use channels::RecorderOptions;
+pub use channels::{RecorderOptions, HEAVY_ENV_SPACING_M};
 pub use single::EnvRecorder;
 
 // The parts see each other through `use super::*`.
@@ -106,6 +106,7 @@ pub struct Recorder {
     obs_dim: usize,
     num_terms: usize,
     dt_ns: u64,
+    control_dt_secs: f64,
     step: u64,
     next_episode_id: u64,
     episode_ids: Vec<u64>,
@@ -146,6 +147,14 @@ impl Recorder {
         self.episodes_completed
     }
 
+    /// Episodes running with at least one step: what [`Recorder::finish`] ends, truncated
+    /// outside the env.
+    pub fn episodes_running(&self) -> u64 {
+        (0..self.num_envs)
+            .filter(|&i| self.running[i] && self.lengths[i] > 0)
+            .count() as u64
+    }
+
     /// Vector steps recorded so far.
     pub fn steps(&self) -> u64 {
         self.step
@@ -156,9 +165,12 @@ impl Recorder {
         self.writer.stats()
     }
 
-    /// Finishes the files (episodes still running are left without an end and are not part of
-    /// the dataset).
-    pub fn finish(self) -> Result<WriteSummary> {
+    /// Finishes the files. Episodes still running end here, truncated outside the env, with the
+    /// steps they took (one that took no step is left out: it holds no transition).
+    pub fn finish(mut self) -> Result<WriteSummary> {
+        for i in 0..self.num_envs {
+            self.end_outside_env(i)?;
+        }
         self.writer.finish()
     }
 }

@@ -71,7 +71,8 @@ impl EnvRecorder {
         Ok(Self { recorder, buffers })
     }
 
-    /// Records `env.reset(seed, obs)`, just made; an episode still running is dropped.
+    /// Records `env.reset(seed, obs)`, just made; an episode still running ends, truncated
+    /// outside the env (see [`Recorder::record_reset`]).
     pub fn record_reset(&mut self, env: &TripodEnv, seed: Option<u64>, obs: &[f32]) -> Result<()> {
         self.fill(env, obs)?;
         self.buffers.reward_terms.fill(0.0);

@@ -54,8 +54,9 @@ def register_envs() -> None:
             entry_point=f"tripod_gym.envs:{_CLASSES[task] if named else 'TripodEnv'}",
             vector_entry_point=f"tripod_gym.vector:{_VECTOR[task] if named else 'TripodVectorEnv'}",
             kwargs={} if named else {"task": task},
-            # The env truncates itself at task.max_episode_steps (reported in its info), so no
-            # TimeLimit wrapper; gymnasium.make(..., max_episode_steps=N) still adds one.
+            # The env truncates itself at task.max_episode_steps, so no TimeLimit wrapper (the
+            # env's `spec.max_episode_steps` reports its limit); gymnasium.make(...,
+            # max_episode_steps=N) still adds one, and recordings keep the episodes it cuts.
             max_episode_steps=None,
             disable_env_checker=False,
         )

@@ -1,7 +1,7 @@
 """Command line: ``python -m tripod_gym VERB ...`` (``--help`` on each). Each verb runs with
 the base package plus the extra named beside it (``pip install 'tripod-gym[train]'``); a
 missing one is a one-line error that names it. A :class:`tripod_gym.TripodError` (bad
-input, a damaged file, a mismatched policy) is printed as one line, as the ``tripod``
+input, a damaged file, a mismatched policy) or an OS error is printed as one line, as the ``tripod``
 binary prints its errors, with exit status 1; ``--debug`` shows the traceback instead."""
 
 from __future__ import annotations
@@ -38,7 +38,9 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         importlib.import_module(f"tripod_gym.{module}").main(rest)
-    except TripodError as e:
+    except (TripodError, OSError) as e:
+        # Bad input, a damaged file, a mismatched policy, or the file system refusing (a
+        # directory where a file goes, a full disk): one line, as the Rust binary prints.
         if debug:
             raise
         print(f"python -m tripod_gym {cmd}: error: {e}", file=sys.stderr)

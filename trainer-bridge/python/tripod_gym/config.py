@@ -27,7 +27,8 @@ from .errors import ConfigError, TripodIOError
 #: Every task's name, from the Rust registry (``tripod_env::TaskKind::ALL``).
 TASKS: list[str] = list(_native.task_names())
 
-__all__ = ["build_config", "default_config", "field_names", "leaf_paths", "SECTIONS"]
+__all__ = ["build_config", "check_task_of", "default_config", "field_names", "leaf_paths",
+           "SECTIONS"]
 
 #: Top-level sections of the config (each is also a keyword taking a dict).
 SECTIONS = (
@@ -187,6 +188,33 @@ def build_config(
             continue
         _place(name, _plain(value), merged)
     return _native.normalize_config(merged)
+
+
+def check_task_of(env_id: str, kind: str, task: Any, config: Any, kwargs: Mapping[str, Any]) -> None:
+    """An env whose id fixes its task (``tripod_gym/Walk-v0`` is ``walk``) refuses arguments
+    that ask for another, instead of letting one silently win: the `task` argument (a name,
+    or a ``[task]`` dict with ``kind``), a ``task_kind`` keyword, a ``task={...}`` section and
+    the `config`'s ``[task] kind``. Raises :class:`ConfigError` naming the argument."""
+    asked: list[tuple[str, Any]] = []
+    if isinstance(task, Mapping):
+        asked.append(("task['kind']", task.get("kind")))
+    elif task is not None:
+        asked.append(("task", task))
+    section = kwargs.get("task")
+    if isinstance(section, Mapping):
+        asked.append(("task['kind']", section.get("kind")))
+    asked.append(("task_kind", kwargs.get("task_kind")))
+    if config is not None:
+        table = _load(config).get("task", {})
+        if isinstance(table, Mapping):
+            asked.append(("the config's [task] kind", table.get("kind")))
+    for source, value in asked:
+        if value is not None and value != kind:
+            others = ", ".join(f"{t!r}" for t in TASKS if t != kind)
+            raise ConfigError(
+                f"{env_id} is the {kind!r} task, but {source} asks for {value!r}: make the id "
+                f"of that task instead (tasks: {others}), or leave the kind out",
+                field="task.kind", value=str(value), reason=f"this env is {kind!r}")
 
 
 SEED_LIMIT = 2**64

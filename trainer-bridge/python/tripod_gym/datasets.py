@@ -32,7 +32,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
-from .errors import CorruptRecordingError, RecordingError, RecordingVersionError, TripodIOError
+from .errors import (
+    CorruptRecordingError,
+    IncompleteEpisodesWarning,
+    RecordingError,
+    RecordingVersionError,
+    TripodIOError,
+)
 
 __all__ = ["FORMAT_VERSION", "Episode", "Recordable", "recording_files", "read_info", "load_episodes",
            "to_minari", "replay", "recover"]
@@ -68,6 +74,11 @@ class Episode:
     term as ``reward_<name>`` (0 at the reset) and ``physics_fault``."""
     path: str = ""
     """The file holding the episode's end."""
+    truncated_outside_env: bool = False
+    """Ended from outside the env (a wrapper's time limit such as ``gym.make(...,
+    max_episode_steps=N)``, ``reset()`` mid-episode, ``close()`` or ``stop_recording()``)
+    rather than by its termination or step limit. Its last ``truncations`` entry is True, as
+    gymnasium's ``TimeLimit`` reports it."""
 
     def __len__(self) -> int:
         return int(self.rewards.shape[0])
@@ -96,10 +107,11 @@ class Recordable:
         ``rollout-NNNNN.mcap`` shards split by size or episode count). `heavy_envs`: envs
         with the 3D scene, link transforms, joint states and foot forces (default: env 0).
         `policy`: the policy's identity, kept in the metadata. After ``gymnasium.make``, call
-        it on ``env.unwrapped`` (gymnasium's wrappers do not forward it), and limit episodes
-        with ``task_max_episode_steps``: a ``max_episode_steps`` wrapper truncates outside
-        the env, so the recording never sees those episodes end (they are left out of the
-        dataset). `compression`: ``zstd`` (level -1, the fastest to read back),
+        it on ``env.unwrapped`` (gymnasium's wrappers do not forward it). Every step taken is
+        recorded, whatever ends its episode: an episode cut short outside the env (a
+        ``max_episode_steps`` wrapper, ``reset()`` mid-episode, ``close()``,
+        ``stop_recording()``) is recorded as truncated, with ``truncated_outside_env`` set.
+        `compression`: ``zstd`` (level -1, the fastest to read back),
         ``zstd:LEVEL``, ``lz4`` or ``none``. The file is created now, so a bad path fails
         before any simulation. Episodes in progress when recording starts
         are not recorded; the first reset after it starts them."""
@@ -127,9 +139,13 @@ class Recordable:
         if getattr(self, "_native", None) is not None and self.recording:
             self.stop_recording()
 
-    def stop_recording(self) -> dict[str, Any]:
+    def stop_recording(self) -> dict[str, Any] | None:
         """Finishes the files (summary and index); returns ``files``, ``messages``,
-        ``message_bytes``, ``file_bytes``, ``stall_secs``."""
+        ``message_bytes``, ``file_bytes``, ``stall_secs``. Episodes still running end in the
+        file, truncated outside the env. With no recording running it does nothing and
+        returns None (so a second call, or one after ``close()``, is harmless)."""
+        if not self.recording:
+            return None
         files, messages, mbytes, fbytes, stall = self._native.stop_recording()
         return {"files": list(files), "messages": messages, "message_bytes": mbytes,
                 "file_bytes": fbytes, "stall_secs": stall}
@@ -181,24 +197,39 @@ def _parse_info(p: Path, meta: dict[str, dict[str, str]]) -> dict[str, Any]:
 
 
 def load_episodes(path: str | Path | Iterable[str | Path]) -> Iterator[Episode]:
-    """Yields the complete episodes of a recording: a file, a directory of shards (read in
-    name order; an episode may span shards), or a list of files. Lazy: one file is read at a
-    time and its episodes are yielded before the next is opened. Episodes that did not end in
-    the files given (still running when recording stopped, or begun before the first file)
-    are left out."""
+    """Yields the complete episodes of recordings: a file, a directory of shards (read in name
+    order; an episode may span shards), or a list of files, which may come from different
+    recordings (other env counts, tasks or runs). Lazy: one file is read at a time and its
+    episodes are yielded before the next is opened.
+
+    Nothing is dropped silently: an episode that took steps and did not end in the files given
+    (a killed writer's last episodes, a shard missing from the list, begun before the first
+    file) is left out with an :class:`~tripod_gym.errors.IncompleteEpisodesWarning` that
+    counts them, at the end of the iteration."""
     if isinstance(path, (str, Path)):
         files = recording_files(path)
     else:
         files = [Path(p) for p in path]
+        if not files:
+            raise RecordingError("load_episodes: the list of files is empty")
     reader = _native.EpisodeReader()
     for p in files:
-        # The reader checks each file's version and metadata, and that it matches the first.
+        # The reader checks each file's version and metadata; a file of another layout, or
+        # whose steps start over, begins another recording.
         episodes = reader.read_file(str(p))
         layout = reader.layout
-        assert layout is not None, "set by the first file read"
+        assert layout is not None, "set by the file just read"
         terms, fields = layout
         for e in episodes:
             yield _episode(e, terms, fields, p)
+    incomplete = reader.incomplete_episodes
+    if incomplete:
+        import warnings
+
+        warnings.warn(IncompleteEpisodesWarning(
+            f"load_episodes: {incomplete} episode(s) took steps but did not end in the files "
+            f"read, and were left out (a killed writer's last episodes, a missing shard, or "
+            f"episodes begun before the first file)", incomplete), stacklevel=2)
 
 
 def _episode(e: dict[str, Any], terms: list[str], fields: list[str], p: Path) -> Episode:
@@ -215,7 +246,8 @@ def _episode(e: dict[str, Any], terms: list[str], fields: list[str], p: Path) ->
     return Episode(
         episode_id=int(e["episode_id"]), env_index=int(e["env_index"]), seed=e["seed"],
         observations=e["observations"], actions=e["actions"], rewards=e["rewards"],
-        terminations=e["terminations"], truncations=e["truncations"], infos=infos, path=str(p))
+        terminations=e["terminations"], truncations=e["truncations"], infos=infos, path=str(p),
+        truncated_outside_env=bool(e["truncated_outside_env"]))
 
 
 def to_minari(episodes: Iterable[Episode] | str | Path, dataset_id: str, *,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from typing import Any, ClassVar, SupportsFloat
 
@@ -10,9 +11,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
-from .config import Seeding, build_config, check_seed
+from .config import Seeding, build_config, check_seed, check_task_of
 from .datasets import Recordable
-from .errors import ActionDtypeError, ActionShapeError, ConfigError
+from .errors import COPIES_KEEP, ActionDtypeError, ActionShapeError, ConfigError, ResetNeeded
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
 
@@ -146,6 +147,10 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Seeding: ``reset(seed=s)`` restarts the env's generator (ChaCha8) from ``s``; a later
     ``reset()`` continues it. Same seed and actions give bit-identical rollouts.
 
+    Copies: ``pickle`` and ``copy.deepcopy`` keep the env's arguments and config, not its
+    running episode, recording or generator; call ``reset()`` on a copy before stepping it
+    (a step before that raises ``ResetNeeded`` saying so).
+
     Recording: ``env.start_recording("run.mcap")`` writes every later reset and step to MCAP
     (Foxglove's 3D scene, joint states, the RL data; read back by
     :func:`tripod_gym.datasets.load_episodes`, replayed by ``python -m tripod_gym replay``)
@@ -171,9 +176,12 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ConfigError(f"render_mode {render_mode!r} is not supported (only None)")
         self.render_mode = render_mode
         self._init_args = {"task": task, "config": config, **kwargs}
-        if isinstance(task, dict) and self.task_kind:
-            task = {"kind": self.task_kind, **task}
-        toml_text = build_config(task or self.task_kind, config, **kwargs)
+        if self.task_kind:
+            # The class fixes the task: an argument asking for another is an error.
+            env_id = f"{type(self).__name__} (tripod_gym/{type(self).__name__[:-3]}-v0)"
+            check_task_of(env_id, self.task_kind, task, config, kwargs)
+            task = {**task, "kind": self.task_kind} if isinstance(task, dict) else self.task_kind
+        toml_text = build_config(task, config, **kwargs)
         self._setup(toml_text)
 
     def _setup(self, config_toml: str) -> None:
@@ -188,6 +196,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.observation_space, self.action_space = single_spaces(self._native.observation_dim)
         self.metadata = {**type(self).metadata, "render_fps": control_fps(self.config)}
         self._seeding = Seeding(1)
+        self._is_copy = False
 
     def _info(self, terms: Any, diag: Any, fault: bool) -> dict[str, Any]:
         values = [float(v) for v in terms] + [float(v) for v in diag] + [bool(fault)]
@@ -202,6 +211,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if seed is not None:
             seed = check_seed(seed)
         super().reset(seed=seed)
+        self._is_copy = False
         # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
         obs, diag = self._seeding.reset(self._native, [seed], np.ones(1, np.bool_), self.np_random)
         return obs[0], self._info([0.0] * len(self.reward_terms), diag[0], False)
@@ -210,9 +220,28 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         act = as_action(action, (NUM_JOINTS,))
-        r = self._native.step(act.reshape(1, NUM_JOINTS))
+        try:
+            r = self._native.step(act.reshape(1, NUM_JOINTS))
+        except ResetNeeded as e:
+            if self._is_copy:
+                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
+            raise
         return (r.observations[0], float(r.rewards[0]), bool(r.terminated[0]), bool(r.truncated[0]),
                 self._info(r.reward_terms[0], r.info[0], bool(r.physics_fault[0])))
+
+    # gymnasium.make sets `spec` from the registry, which says no step limit (the env truncates
+    # itself, so no TimeLimit wrapper). The spec reports the limit the episodes do end at.
+    @property  # type: ignore[override]
+    def spec(self) -> gym.envs.registration.EnvSpec | None:
+        spec: gym.envs.registration.EnvSpec | None = self.__dict__.get("_spec")
+        if spec is None:
+            return None
+        return dataclasses.replace(
+            spec, max_episode_steps=int(self.config["task"]["max_episode_steps"]))
+
+    @spec.setter
+    def spec(self, value: gym.envs.registration.EnvSpec | None) -> None:
+        self.__dict__["_spec"] = value
 
     def ground_truth(self) -> dict[str, Any] | None:
         """The simulated state (platform pose, joint angles and velocities), or None after a
@@ -231,8 +260,8 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         finally:
             super().close()
 
-    # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not; call
-    # reset() after unpickling.
+    # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not (COPIES_KEEP);
+    # stepping a copy before reset() says so.
     def __getstate__(self) -> dict[str, Any]:
         return {"config_toml": self.config_toml, "init_args": self._init_args}
 
@@ -242,6 +271,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._np_random = None
         self._np_random_seed = None
         self._setup(state["config_toml"])
+        self._is_copy = True
 
 
 def _task_class(name: str, task: str, doc_title: str) -> type[TripodEnv]:

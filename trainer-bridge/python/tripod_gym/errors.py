@@ -32,6 +32,7 @@ __all__ = [
     "PolicyFileError",
     "PolicyMismatchError",
     "ExportError",
+    "IncompleteEpisodesWarning",
 ]
 
 
@@ -81,7 +82,13 @@ class ShapeError(TripodError, ValueError):
 
 
 class ResetNeeded(TripodError, RuntimeError):
-    """``step`` on an env with no running episode (before reset, or autoreset disabled)."""
+    """``step`` on an env with no running episode (before reset, autoreset disabled, or a
+    copy made by pickle or ``copy.deepcopy``: see :data:`COPIES_KEEP`)."""
+
+
+COPIES_KEEP = ("a copy made by pickle or copy.deepcopy keeps the env's arguments and config, "
+               "not its running episode, recording or generator: call reset() on the copy first")
+"""What copying an env keeps (the envs pickle for SubprocVecEnv-style transport)."""
 
 
 class TripodIOError(TripodError, OSError):
@@ -137,3 +144,13 @@ class PolicyMismatchError(PolicyError):
 
 class ExportError(TripodError, ValueError):
     """A run that cannot be exported (a policy architecture the exporter does not know)."""
+
+
+class IncompleteEpisodesWarning(UserWarning):
+    """:func:`tripod_gym.datasets.load_episodes` left out episodes that took steps and did not
+    end in the files read (a killed writer, a shard missing from the list, episodes begun
+    before the first file): ``count`` says how many."""
+
+    def __init__(self, message: str, count: int) -> None:
+        super().__init__(message)
+        self.count = count

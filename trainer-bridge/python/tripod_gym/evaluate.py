@@ -16,16 +16,43 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import _args
+
+
+def evaluation_name(episodes: int, seed: int, deterministic: bool) -> str:
+    """The file an evaluation writes into its run folder by default: its own name per
+    evaluation, so that none overwrites another (the main job's is ``evaluation.json``)."""
+    mode = "deterministic" if deterministic else "stochastic"
+    return f"evaluation-{mode}-{episodes}ep-seed{seed}.json"
+
 
 def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456,
              deterministic: bool = True, threads: int | None = None,
-             record: Path | None = None) -> dict[str, Any]:
-    """Runs `episodes` full episodes and returns the statistics (also written to
-    ``RUN/evaluation.json``). With `record`, every episode is recorded to that MCAP file
-    (RL data of all envs, env 0 in 3D; read it with :func:`tripod_gym.datasets.load_episodes`,
-    open it in Foxglove, replay it with ``python -m tripod_gym replay``)."""
+             record: Path | None = None, out: Path | None = None,
+             force: bool = False) -> dict[str, Any]:
+    """Runs `episodes` full episodes and returns the statistics, also written to `out`
+    (default: ``RUN/`` + :func:`evaluation_name`). With `record`, every episode is recorded
+    to that MCAP file (RL data of all envs, env 0 in 3D; read it with
+    :func:`tripod_gym.datasets.load_episodes`, open it in Foxglove, replay it with
+    ``python -m tripod_gym replay``). An existing `out` or `record` is an error unless
+    `force`; everything is checked before anything runs."""
+    from .config import check_seed
+    from .errors import ConfigError, TripodIOError
     from .sb3 import TripodVecEnv
 
+    for name, value in (("episodes", episodes), ("n_envs", n_envs)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{name} = {value!r}: must be an integer >= 1", field=name,
+                              value=str(value), reason=">= 1")
+    seed = check_seed(seed)
+    if not (run / "config.toml").is_file():
+        raise TripodIOError(f"{run}: not a run folder (no config.toml; `python -m tripod_gym "
+                            f"train` makes one)", path=str(run))
+    out = run / evaluation_name(episodes, seed, deterministic) if out is None else Path(out)
+    for path in (out, record):
+        if path is not None and Path(path).exists() and not force:
+            raise TripodIOError(f"{path} exists: pass --force to overwrite it, or name another "
+                                f"file", path=str(path))
     config_toml = (run / "config.toml").read_text()
     n_envs = max(1, min(n_envs, episodes))
     raw = TripodVecEnv(n_envs, config=config_toml, num_threads=threads, full_info=True)
@@ -88,7 +115,7 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
                     started += 1
                 else:
                     active[i] = False
-    stats = {
+    stats: dict[str, Any] = {
         "episodes": len(returns),
         "mean_return": float(np.mean(returns)),
         "std_return": float(np.std(returns)),
@@ -99,23 +126,31 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
         "deterministic": deterministic,
     }
     if record is not None:
-        stats["recording"] = raw.stop_recording()["files"][0]
-    (run / "evaluation.json").write_text(json.dumps(stats, indent=2))
+        summary = raw.stop_recording()
+        assert summary is not None, "recording since the start"
+        stats["recording"] = summary["files"][0]
+    out.write_text(json.dumps(stats, indent=2))
+    stats["written_to"] = str(out)
     return stats
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m tripod_gym evaluate", description=__doc__)
     p.add_argument("run", type=Path, help="run folder written by `python -m tripod_gym train`")
-    p.add_argument("--episodes", type=int, default=16)
-    p.add_argument("--n-envs", type=int, default=8)
-    p.add_argument("--seed", type=int, default=123_456)
+    p.add_argument("--episodes", type=_args.count, default=16)
+    p.add_argument("--n-envs", type=_args.count, default=8)
+    p.add_argument("--seed", type=_args.seed, default=123_456)
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--record", type=Path, default=None,
+    p.add_argument("--threads", type=_args.count, default=None)
+    p.add_argument("--record", type=_args.output_file, default=None,
                    help="record every episode to this MCAP file (e.g. RUN/rollouts.mcap)")
+    p.add_argument("--out", type=_args.output_file, default=None,
+                   help="the statistics' JSON file (default: RUN/evaluation-MODE-Nep-seedS.json)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an existing --out or --record file")
     a = p.parse_args(argv)
-    s = evaluate(a.run, a.episodes, a.n_envs, a.seed, not a.stochastic, a.threads, a.record)
+    s = evaluate(a.run, a.episodes, a.n_envs, a.seed, not a.stochastic, a.threads, a.record,
+                 out=a.out, force=a.force)
     print(f"{s['episodes']} episodes ({'deterministic' if s['deterministic'] else 'stochastic'})")
     print(f"  mean return:       {s['mean_return']:.2f} +- {s['std_return']:.2f}")
     print(f"  mean length:       {s['mean_length']:.1f} steps")
@@ -124,6 +159,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  physics faults:    {s['physics_faults']}")
     if "recording" in s:
         print(f"  recorded to:       {s['recording']}")
+    print(f"  statistics:        {s['written_to']}")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@ files. It runs a policy (``--policy``: ``random[:SEED]``, ``zero``, ``shift-and-
 :mod:`tripod_gym.policies`) in ``--envs`` envs stepped together until ``--episodes``
 episodes have ended, recording every one to MCAP shards in ``--out`` (``rollout-00000.mcap``,
 ...; split with ``--shard-episodes`` or ``--shard-mb``), then writes ``out/summary.json``.
+The episodes other envs are in when the budget is reached are in the files too, cut short
+(``episodes_cut_short`` in the summary; ``Episode.truncated_outside_env`` when read back).
 A learned policy runs with the env config it was trained with unless ``--config`` names
 another (whose contract must match). Ctrl-C or SIGTERM finishes the files properly (summary
 and index written) and exits with status 130. ``--help`` lists every flag.

@@ -24,7 +24,7 @@ from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
-from .errors import ConfigError, TripodError
+from .errors import COPIES_KEEP, ConfigError, ResetNeeded, TripodError
 
 __all__ = ["TripodVecEnv"]
 
@@ -115,6 +115,7 @@ class TripodVecEnv(Recordable, VecEnv):
         self.metadata = metadata
         self._actions: NDArray[np.float32] | None = None
         self._seeding = Seeding(num_envs)
+        self._is_copy = False
 
     # -- core API ---------------------------------------------------------------------------
 
@@ -124,6 +125,7 @@ class TripodVecEnv(Recordable, VecEnv):
         obs, _ = self._seeding.reset(self._native, list(self._seeds),
                                      np.ones(self.num_envs, np.bool_))
         self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._is_copy = False
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -134,7 +136,12 @@ class TripodVecEnv(Recordable, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise TripodError("step_wait() without step_async()")
-        r = self._native.step(self._actions)
+        try:
+            r = self._native.step(self._actions)
+        except ResetNeeded as e:
+            if self._is_copy:
+                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
+            raise
         obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
                                                       r.truncated, r.physics_fault)
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
@@ -201,3 +208,4 @@ class TripodVecEnv(Recordable, VecEnv):
         a = state["init_args"]
         self._init_args = a
         self._setup(state["config_toml"], int(a["num_envs"]), a["num_threads"], a["full_info"])
+        self._is_copy = True

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _args
 from .envs import TripodEnv
 from .config import TASKS
 from .policies import Policy, load
@@ -89,10 +90,10 @@ def main(argv: list[str] | None = None) -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", default="zero", help="a run folder, a policy file (.onnx), 'zero', 'random[:SEED]' or a scripted gait ('shift-and-lift', 'kick-and-swing') (default: zero)")
     ap.add_argument("--task", default=None, choices=TASKS, help="default: a learned policy's own, else walk")
-    ap.add_argument("--episodes", type=int, default=4)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many control steps")
-    ap.add_argument("--json", type=Path, default=None, help="also write the report here")
+    ap.add_argument("--episodes", type=_args.count, default=4)
+    ap.add_argument("--seed", type=_args.seed, default=0)
+    ap.add_argument("--max-steps", type=_args.count, default=None, help="cut episodes at this many control steps")
+    ap.add_argument("--json", type=_args.output_file, default=None, help="also write the report here")
     args = ap.parse_args(argv)
     report = compare(args.policy, args.task, args.episodes, args.seed, args.max_steps)
     print(f"sim-to-sim, policy {report['policy']}, task {report['task']}: reduced vs rapier")

@@ -202,7 +202,7 @@ def train(args: argparse.Namespace) -> Path:
         from .evaluate import evaluate
 
         stats = evaluate(run, episodes=args.record_episodes, threads=args.threads,
-                         record=run / "rollouts.mcap")
+                         record=run / "rollouts.mcap", out=run / "evaluation.json")
         print(f"  evaluation:    {stats['episodes']} episodes, return {stats['mean_return']:.1f} "
               f"+- {stats['std_return']:.1f}, {stats['mean_forward_velocity_m_per_s']:.3f} m/s, "
               f"{stats['falls_per_episode']:.2f} falls/episode (evaluation.json)")

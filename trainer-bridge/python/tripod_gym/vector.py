@@ -13,9 +13,9 @@ from numpy.typing import NDArray
 
 from . import _native
 from .datasets import Recordable
-from .config import Seeding, build_config, check_count, check_seed
+from .config import Seeding, build_config, check_count, check_seed, check_task_of
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
-from .errors import ConfigError, SeedError, ShapeError, TripodError
+from .errors import COPIES_KEEP, ConfigError, ResetNeeded, SeedError, ShapeError, TripodError
 
 __all__ = ["TripodVectorEnv"]
 
@@ -87,6 +87,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         )
         self.num_envs = num_envs
         self._seeding = Seeding(num_envs)
+        self._is_copy = False
         self.config_toml: str = self._native.config_toml
         self.config: dict[str, Any] = tomllib.loads(self.config_toml)
         self.task: str = self.config["task"]["kind"]
@@ -160,6 +161,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
                 f"seed must be an integer, a list of one per env, or None; got {type(seed).__name__}"
             )
         obs, diag = self._seeding.reset(self._native, per_env, selected)
+        self._is_copy = False
         infos = self._infos(
             np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_),
             selected,
@@ -172,7 +174,12 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
         acts = as_action(actions, (self.num_envs, NUM_JOINTS))
-        r = self._native.step(acts)
+        try:
+            r = self._native.step(acts)
+        except ResetNeeded as e:
+            if self._is_copy:
+                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
+            raise
         obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
                                                       r.truncated, r.physics_fault)
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
@@ -209,24 +216,27 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         self.autoreset_mode = args["autoreset_mode"]
         self.render_mode = None
         self._setup(state["config_toml"], args["num_envs"], args["num_threads"])
+        self._is_copy = True
 
 
 def make_stand(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Stand-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("stand", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/Stand-v0", "stand", kwargs), **kwargs)
 
 
 def make_walk(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Walk-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("walk", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/Walk-v0", "walk", kwargs), **kwargs)
 
 
 def make_lift_leg(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/LiftLeg-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("lift-leg", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/LiftLeg-v0", "lift-leg", kwargs), **kwargs)
 
 
-def _task(kind: str, kwargs: dict[str, Any]) -> Any:
-    """The registered task, merged into a `task={...}` section dict if one was given."""
+def _task(env_id: str, kind: str, kwargs: dict[str, Any]) -> Any:
+    """The registered task, merged into a `task={...}` section dict if one was given; an
+    argument asking for another task is an error."""
+    check_task_of(env_id, kind, None, kwargs.get("config"), kwargs)
     section = kwargs.pop("task", None)
     return {**section, "kind": kind} if isinstance(section, dict) else kind

@@ -21,7 +21,7 @@ tripod_gym/Stand-v0:
 
 tripod_gym/Walk-v0:
   n_envs: 16
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
