@@ -120,12 +120,13 @@ pub struct SafetyConfig {
     pub max_overruns: u32,
     /// Joint speed of the start-up ramp to the nominal pose, rad/s (default: 0.5).
     pub ramp_speed_rad_per_s: f64,
-    /// Joint target rate limit while running, rad/s (default: 0, meaning
-    /// [`TARGET_RATE_PER_NO_LOAD_SPEED`] times the motor preset's no-load speed). The target
-    /// must be free to lead the joint: a position servo's torque comes from the error, and a
-    /// target held to the joint's own top speed starves it (measured on the HIL robot, the
-    /// main job's walking policy: 45% of its simulated speed at 1x, 89% at 4x, 105%
-    /// unlimited).
+    /// Joint target rate limit while running, rad/s (default: 0, meaning the limit the policy
+    /// trained with, its action map's `max_target_step_rad`, or for a policy trained without
+    /// one [`TARGET_RATE_PER_NO_LOAD_SPEED`] times the motor preset's no-load speed; a value
+    /// set here applies where it is stricter). The target must be free to lead the joint: a
+    /// position servo's torque comes from the error, and a target held to the joint's own top
+    /// speed starves it (measured on the HIL robot, a walking policy trained without a limit:
+    /// 45% of its simulated speed at 1x, 89% at 4x, 105% unlimited).
     pub max_target_rate_rad_per_s: f64,
     /// Time to hold the measured pose with torque on before the ramp, s (default: 0.5).
     pub hold_secs: f64,

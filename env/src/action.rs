@@ -23,6 +23,11 @@ pub struct ActionMap {
     pub supply_voltage_v: f64,
     /// Torque mode: N m per unit of action.
     pub torque_limit_nm: f64,
+    /// Position mode: the most a target moves from one control step to the next, rad (0: no
+    /// limit; `motor.max_target_rate_rad_per_s` times the control period). Absent from
+    /// policy files made before it existed: 0.
+    #[serde(default)]
+    pub max_target_step_rad: f64,
 }
 
 impl ActionMap {
@@ -35,6 +40,26 @@ impl ActionMap {
             joint_limits: cfg.robot.joint_limits,
             supply_voltage_v: cfg.motor.supply_voltage_v,
             torque_limit_nm: cfg.motor.torque_limit_nm,
+            max_target_step_rad: cfg.motor.max_target_rate_rad_per_s * cfg.sim.control_dt_secs(),
+        }
+    }
+
+    /// Position mode: holds each position command within [`Self::max_target_step_rad`] of the
+    /// last step's target `previous_rad`, then records the commanded targets there (a no-op
+    /// limit when the step is 0). The env and the robot runtime both apply it.
+    pub fn limit_target_steps(
+        &self,
+        commands: &mut [MotorCommand; NUM_JOINTS],
+        previous_rad: &mut [f64; NUM_JOINTS],
+    ) {
+        let step = self.max_target_step_rad;
+        for (c, prev) in commands.iter_mut().zip(previous_rad.iter_mut()) {
+            if let MotorCommand::Position(q) = c {
+                if step > 0.0 {
+                    *q = q.clamp(*prev - step, *prev + step);
+                }
+                *prev = *q;
+            }
         }
     }
 
@@ -108,6 +133,30 @@ mod tests {
         let [lo, hi] = cfg.robot.joint_limits.of_joint(2);
         assert_eq!(wide.position_target_rad(2, 1.0), hi);
         assert_eq!(wide.position_target_rad(5, -1.0), lo);
+    }
+
+    #[test]
+    fn target_steps_are_limited_only_when_a_rate_is_set() {
+        let mut cfg = EnvConfig::default();
+        let map = ActionMap::of(&cfg);
+        assert_eq!(map.max_target_step_rad, 0.0);
+        let mut prev = std::array::from_fn(|j| map.nominal_rad(j));
+        let mut c = map.commands(&[1.0; NUM_JOINTS]);
+        let free = c;
+        map.limit_target_steps(&mut c, &mut prev);
+        assert_eq!(c, free, "no rate: the targets pass");
+        cfg.motor.max_target_rate_rad_per_s = 5.0;
+        let map = ActionMap::of(&cfg);
+        let step = 5.0 * cfg.sim.control_dt_secs();
+        assert!((map.max_target_step_rad - step).abs() < 1e-12);
+        let start: [f64; NUM_JOINTS] = std::array::from_fn(|j| map.nominal_rad(j));
+        let mut prev = start;
+        let mut c = map.commands(&[1.0; NUM_JOINTS]);
+        map.limit_target_steps(&mut c, &mut prev);
+        for j in 0..NUM_JOINTS {
+            assert_eq!(c[j], MotorCommand::Position(start[j] + step), "joint {j}");
+            assert_eq!(prev[j], start[j] + step);
+        }
     }
 
     #[test]

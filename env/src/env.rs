@@ -153,6 +153,8 @@ pub struct TripodEnv {
     rng: ChaCha8Rng,
     task: TaskState,
     last_action: [f32; NUM_JOINTS],
+    /// The last control step's position targets, rad (the rate limit's reference).
+    position_targets_rad: [f64; NUM_JOINTS],
     readings: SensorReadings,
     commands: VecDeque<[MotorCommand; NUM_JOINTS]>,
     elapsed_steps: usize,
@@ -215,6 +217,7 @@ impl TripodEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             task: TaskState::default(),
             last_action: [0.0; NUM_JOINTS],
+            position_targets_rad: [0.0; NUM_JOINTS],
             readings: SensorReadings::default(),
             commands: VecDeque::new(),
             elapsed_steps: 0,
@@ -342,6 +345,8 @@ impl TripodEnv {
         backend.step(&drive, None);
         self.physics = Some(backend);
         self.last_action = [0.0; NUM_JOINTS];
+        // The rate limit starts from the pose the motors hold at reset.
+        self.position_targets_rad = init.joint_pos_rad;
         self.joint_effort_nm = [0.0; NUM_JOINTS];
         self.elapsed_steps = 0;
         self.episode_running = true;
@@ -433,7 +438,9 @@ impl TripodEnv {
         reward_terms_out: &mut [f32],
     ) -> Result<StepOutcome> {
         self.check_step(obs_out, reward_terms_out)?;
-        let command = ActionMap::of(&self.episode.config).commands(action);
+        let map = ActionMap::of(&self.episode.config);
+        let mut command = map.commands(action);
+        map.limit_target_steps(&mut command, &mut self.position_targets_rad);
         Ok(self.advance(&command, action, None, obs_out, reward_terms_out))
     }
 
@@ -463,8 +470,11 @@ impl TripodEnv {
             }
         }
         let mut action = map.action_for_targets(&targets);
-        for (a, p) in action.iter_mut().zip(position) {
-            if !p {
+        for (j, (a, p)) in action.iter_mut().zip(position).enumerate() {
+            if p {
+                // (The robot runtime has already limited these goals.)
+                self.position_targets_rad[j] = targets[j];
+            } else {
                 *a = 0.0;
             }
         }

@@ -70,6 +70,11 @@ pub struct MotorConfig {
     pub position_kd_v_s_per_rad: f64,
     /// Position-mode target range: target = nominal + action * scale, rad (default: 0.6).
     pub position_action_scale_rad: f64,
+    /// Position mode: how fast a joint's target may move, rad/s. Each control step's target
+    /// stays within this rate times the control period of the last one, as the robot runtime
+    /// holds its servos' goals, so a policy trains with the targets it will send (0: no
+    /// limit) (default: 0).
+    pub max_target_rate_rad_per_s: f64,
     /// Torque-mode scale: torque = action * limit, N m (default: 10).
     pub torque_limit_nm: f64,
     /// Actuation latency: commands take effect this many physics steps late (default: 0).
@@ -98,6 +103,7 @@ impl Default for MotorConfig {
             position_kp_v_per_rad: 150.0,
             position_kd_v_s_per_rad: 1.0,
             position_action_scale_rad: 0.6,
+            max_target_rate_rad_per_s: 0.0,
             torque_limit_nm: 10.0,
             latency_steps: 0,
         }
@@ -203,6 +209,11 @@ impl MotorConfig {
             prefix,
             "position_action_scale_rad",
             self.position_action_scale_rad,
+        )?;
+        validate::non_negative(
+            prefix,
+            "max_target_rate_rad_per_s",
+            self.max_target_rate_rad_per_s,
         )?;
         validate::positive(prefix, "torque_limit_nm", self.torque_limit_nm)?;
         if self.latency_steps > 1000 {

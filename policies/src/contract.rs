@@ -196,7 +196,7 @@ impl PolicyContract {
                 format!("{:?}", e.mode).to_lowercase(),
             ));
         }
-        let floats: [(&str, Vec<f64>, Vec<f64>); 5] = [
+        let floats: [(&str, Vec<f64>, Vec<f64>); 6] = [
             (
                 "action_map.nominal_pose_rad",
                 p.nominal_pose_rad.to_vec(),
@@ -217,6 +217,11 @@ impl PolicyContract {
                 "action_map.torque_limit_nm",
                 vec![p.torque_limit_nm],
                 vec![e.torque_limit_nm],
+            ),
+            (
+                "action_map.max_target_step_rad",
+                vec![p.max_target_step_rad],
+                vec![e.max_target_step_rad],
             ),
         ];
         for (field, a, b) in floats {
@@ -286,6 +291,10 @@ mod tests {
         let mut o = cfg.clone();
         o.motor.mode = tripod_env::ControlMode::Torque;
         assert_eq!(field_of(&o), "action_map.mode");
+        // Trained with a target rate limit, run without one (or the other way round).
+        let mut o = cfg.clone();
+        o.motor.max_target_rate_rad_per_s = 16.0;
+        assert_eq!(field_of(&o), "action_map.max_target_step_rad");
         let mut stand = c.clone();
         stand.observation_layout.pop();
         assert!(matches!(

@@ -286,11 +286,20 @@ impl<'a> Loop<'a> {
             return Ok((StopReason::Verify(e.to_string()), 0));
         }
         let mut monitor = Monitor::new(self.desc.safety.clone());
-        let max_rate = if self.desc.safety.max_target_rate_rad_per_s > 0.0 {
-            self.desc.safety.max_target_rate_rad_per_s
-        } else {
-            tripod_driver::robot::TARGET_RATE_PER_NO_LOAD_SPEED
-                * self.cfg.motor.no_load_speed_rad_per_s()
+        // A policy trained with a target step limit (its action map's) runs with that limit,
+        // or robot.toml's if that is set and stricter; one trained without runs with
+        // robot.toml's, else TARGET_RATE_PER_NO_LOAD_SPEED times the no-load speed.
+        let set = self.desc.safety.max_target_rate_rad_per_s * self.dt;
+        let trained = self.map.max_target_step_rad;
+        let max_step = match (trained > 0.0, set > 0.0) {
+            (true, true) => trained.min(set),
+            (true, false) => trained,
+            (false, true) => set,
+            (false, false) => {
+                tripod_driver::robot::TARGET_RATE_PER_NO_LOAD_SPEED
+                    * self.cfg.motor.no_load_speed_rad_per_s()
+                    * self.dt
+            }
         };
         let mut obs = vec![0.0f32; self.layout_dim];
         let mut action = [0.0f32; NUM_JOINTS];
@@ -395,12 +404,7 @@ impl<'a> Loop<'a> {
                             for (j, &a) in action.iter().enumerate() {
                                 self.targets[j] = self.map.position_target_rad(j, a);
                             }
-                            limit_targets(
-                                &mut self.targets,
-                                &previous,
-                                &self.limits,
-                                max_rate * self.dt,
-                            );
+                            limit_targets(&mut self.targets, &previous, &self.limits, max_step);
                             self.last_action = action;
                             pending = Some(action);
                             self.run_cycles += 1;

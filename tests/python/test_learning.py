@@ -69,6 +69,13 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     assert (run / "rollouts.mcap").exists() and "rollouts.mcap" in out.stdout
     summary = json.loads((run / "summary.json").read_text())
     assert summary["timesteps"] == 4096 and len(summary["eval_mean_return"]) >= 1
+    # The hyperparameter file's env_kwargs reach the run's config: Walk trains with the robot
+    # runtime's target rate limit, and the policy file states it in its contract.
+    import tomllib
+
+    config = tomllib.loads((run / "config.toml").read_text())
+    assert config["motor"]["max_target_rate_rad_per_s"] == 16.0
+    assert "motor_max_target_rate_rad_per_s" in (run / "hyperparams.yml").read_text()
     ev = subprocess.run([sys.executable, "-m", "tripod_gym", "evaluate", str(run),
                          "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.mcap")],
                         capture_output=True, text=True, timeout=600)

@@ -120,8 +120,14 @@ def test_golden_file_pins_the_format() -> None:
     # The embedded env config is TOML written by the config of its day: it must read as the
     # same config today (rapier's knobs moved from [sim] into [sim.rapier] since).
     key = "tripod_gym.env_config"
-    assert {k: v for k, v in meta_now.items() if k != key} == {
-        k: v for k, v in meta_golden.items() if k != key}
+    amap = "tripod_gym.action_map"
+    assert {k: v for k, v in meta_now.items() if k not in (key, amap)} == {
+        k: v for k, v in meta_golden.items() if k not in (key, amap)}
+    # The action map gained fields since (the target step limit); absent from the golden
+    # file, they read as their defaults, which are what today's default config writes.
+    now_map, golden_map = json.loads(meta_now[amap]), json.loads(meta_golden[amap])
+    assert {k: v for k, v in now_map.items() if k in golden_map} == golden_map
+    assert {k: v for k, v in now_map.items() if k not in golden_map} == {"max_target_step_rad": 0.0}
     assert "solver_iterations" in meta_golden[key]
     assert tomllib.loads(meta_now[key]) == tomllib.loads(
         _native.normalize_config(tomllib.loads(meta_golden[key])))

@@ -478,3 +478,50 @@ fn a_deployed_policy_file_sends_what_it_computes_from_the_robots_observations() 
         }
     }
 }
+
+#[test]
+fn a_policy_trained_with_a_target_rate_limit_runs_with_that_limit() {
+    // Sim-to-real parity: the runtime holds the goals to the limit the policy trained with
+    // (its action map's), not to a limit of its own.
+    use prost::Message;
+    use tripod_datasets::schema::{RobotCycle, TOPIC_ROBOT_CYCLE};
+    let _turn = real_time();
+    let mut cfg = walk_config();
+    cfg.motor.max_target_rate_rad_per_s = 1.0;
+    let served = Served::start(&cfg, 5, vec![]);
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("run.mcap");
+    // Random actions ask for jumps of up to 1.2 rad per cycle.
+    let report = deploy(&served, &cfg, "random:4", [0.0; 3], 1.5, Some(log.clone()));
+    served.finish();
+    assert_eq!(report.final_state, State::Stopped, "{}", report.reason);
+    let step = cfg.motor.max_target_rate_rad_per_s * cfg.sim.control_dt_secs();
+    let bytes = std::fs::read(&log).unwrap();
+    let (mut previous, mut biggest, mut run) = (None::<Vec<f64>>, 0.0f64, 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != TOPIC_ROBOT_CYCLE {
+            continue;
+        }
+        let c = RobotCycle::decode(m.data.as_ref()).unwrap();
+        let targets: Vec<f64> = c
+            .joint_targets_rad
+            .chunks(8)
+            .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        if c.state == "Run" {
+            if let Some(p) = &previous {
+                for (t, q) in targets.iter().zip(p) {
+                    biggest = biggest.max((t - q).abs());
+                }
+            }
+            run += 1;
+        }
+        previous = Some(targets);
+    }
+    assert!(run > 50, "{run} Run cycles");
+    assert!(
+        biggest <= step + 1e-9 && biggest > 0.9 * step,
+        "largest target step {biggest} rad, the trained limit {step} rad"
+    );
+}

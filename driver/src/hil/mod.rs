@@ -149,6 +149,13 @@ impl HilRobot {
         let mut cfg = cfg.clone();
         // The robot's life is one episode; a fall ends it (physics then holds the last state).
         cfg.task.max_episode_steps = usize::MAX / 2;
+        // A robot is continuous: its servos act on a goal as it arrives and its sensors read
+        // the state of the moment. So the simulation advances one physics step at a time, not
+        // a policy's control step: stepping whole control steps on its own clock delayed a
+        // goal by a full period whenever a step boundary fell between the runtime's read and
+        // its write (a latency the policy never trained with, which cost up to 20% of the
+        // deployed speed depending on the two clocks' phase).
+        cfg.sim.control_decimation = 1;
         let mut env = TripodEnv::new(cfg)?;
         let mut obs = vec![0.0; env.observation_dim()];
         env.reset(Some(seed), &mut obs)?;

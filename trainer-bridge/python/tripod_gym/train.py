@@ -125,6 +125,8 @@ def train(args: argparse.Namespace) -> Path:
     normalize = _eval_kwargs(hp.pop("normalize", False))
     norm_kwargs = normalize if isinstance(normalize, dict) else ({} if normalize else None)
     policy = hp.pop("policy", "MlpPolicy")
+    # rl-zoo3's env_kwargs: config keywords for the env (under --set, which wins).
+    env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None)) or {})
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"])
 
@@ -135,7 +137,7 @@ def train(args: argparse.Namespace) -> Path:
         raise ConfigError(f"--set {bad[0]!r}: expected KEY=VALUE, e.g. --set task_max_episode_steps=500",
                           field="--set")
     overrides = dict(kv.split("=", 1) for kv in args.set or [])
-    parsed = {k.strip(): _parse_value(v) for k, v in overrides.items()}
+    parsed = {**env_kwargs, **{k.strip(): _parse_value(v) for k, v in overrides.items()}}
     config_toml = build_config(args.task, args.config, **parsed)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run = Path(args.out) / f"{args.task}-{args.algo}-{stamp}" if args.run_dir is None else Path(args.run_dir)
@@ -143,6 +145,7 @@ def train(args: argparse.Namespace) -> Path:
     (run / "config.toml").write_text(config_toml)
     used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,
             "seed": args.seed, "policy": policy, "normalize": normalize,
+            **({"env_kwargs": repr(env_kwargs)} if env_kwargs else {}),
             **{k: (repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 

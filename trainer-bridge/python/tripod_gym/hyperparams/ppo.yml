@@ -23,6 +23,11 @@ tripod_gym/Walk-v0:
   n_envs: 16
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
+  # Trained as deployed: the robot runtime holds the servos' goals to 4x their no-load speed
+  # (4 rad/s; tripod-driver's TARGET_RATE_PER_NO_LOAD_SPEED), and a goal reaches the servos
+  # about 4 ms after the observation it answers (the bus work of a cycle, README "Deploy"),
+  # i.e. 2 physics steps of latency.
+  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024
