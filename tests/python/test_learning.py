@@ -92,6 +92,13 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     ev = subprocess.run(again, capture_output=True, text=True, timeout=600)
     assert ev.returncode == 1 and "exists" in ev.stderr and "--force" in ev.stderr, ev.stderr
     assert "Traceback" not in ev.stderr
+    # The baseline report: the run, standing still and both gaits on the same seeds.
+    base = subprocess.run(again[:5] + ["--baselines", "--episodes", "2"], capture_output=True,
+                          text=True, timeout=600)
+    assert base.returncode == 0, base.stderr[-3000:]
+    reports = json.loads((run / "baselines-2ep-seed123456.json").read_text())
+    assert [r["policy"] for r in reports][1:] == ["zero", "shift-and-lift", "kick-and-swing"]
+    assert all(len(r["episodes"]) == 2 for r in reports) and "zero" in base.stdout
     ev = subprocess.run(again + ["--force"], capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-3000:]
     forced = json.loads(own.read_text())

@@ -5,7 +5,8 @@ The deterministic policy (the default) runs as every other consumer runs it: the
 ``policy.onnx`` (exported first if missing), normalisation included, in Rust
 (:mod:`tripod_gym.policies`), so its returns equal ``tripod rollout --policy RUN``'s on the
 same seeds. ``--stochastic`` samples actions from the SB3 model instead (the policy file
-holds only the deterministic actor)."""
+holds only the deterministic actor). ``--baselines`` gives the report of
+:mod:`tripod_gym.report` instead: the run beside standing still and the scripted gaits."""
 
 from __future__ import annotations
 
@@ -148,7 +149,14 @@ def main(argv: list[str] | None = None) -> None:
                    help="the statistics' JSON file (default: RUN/evaluation-MODE-Nep-seedS.json)")
     p.add_argument("--force", action="store_true",
                    help="overwrite an existing --out or --record file")
+    p.add_argument("--baselines", action="store_true",
+                   help="instead: the per-episode report (tracking errors, reward shares, falls, "
+                        "energy per metre) of the run, the zero policy and the scripted gaits on "
+                        "seeds SEED..SEED+EPISODES-1 (written to RUN/baselines-Nep-seedS.json)")
     a = p.parse_args(argv)
+    if a.baselines:
+        baselines_main(a)
+        return
     s = evaluate(a.run, a.episodes, a.n_envs, a.seed, not a.stochastic, a.threads, a.record,
                  out=a.out, force=a.force)
     print(f"{s['episodes']} episodes ({'deterministic' if s['deterministic'] else 'stochastic'})")
@@ -160,6 +168,30 @@ def main(argv: list[str] | None = None) -> None:
     if "recording" in s:
         print(f"  recorded to:       {s['recording']}")
     print(f"  statistics:        {s['written_to']}")
+
+
+def baselines_main(a: argparse.Namespace) -> None:
+    """``evaluate RUN --baselines``: see :mod:`tripod_gym.report`."""
+    from .errors import TripodIOError
+    from .export import export
+    from .report import baselines, format_table
+
+    run: Path = a.run
+    if not (run / "config.toml").is_file():
+        raise TripodIOError(f"{run}: not a run folder (no config.toml; `python -m tripod_gym "
+                            f"train` makes one)", path=str(run))
+    out = a.out or run / f"baselines-{a.episodes}ep-seed{a.seed}.json"
+    if out.exists() and not a.force:
+        raise TripodIOError(f"{out} exists: pass --force to overwrite it, or name another file",
+                            path=str(out))
+    if not (run / "policy.onnx").exists():
+        export(run)
+    reports = baselines(str(run), (run / "config.toml").read_text(), a.episodes, a.seed, a.threads)
+    print(f"{a.episodes} episodes per policy, seeds {a.seed}..{a.seed + a.episodes - 1} "
+          f"(tracking errors: step by step and over 1 s windows; shares of each term's maximum)")
+    print(format_table(reports))
+    out.write_text(json.dumps(reports, indent=2))
+    print(f"  per episode:       {out}")
 
 
 if __name__ == "__main__":
