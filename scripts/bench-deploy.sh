@@ -10,11 +10,7 @@ cd "$(dirname "$0")/.."
 rounds="${1:-3}"
 secs="${2:-20}"
 policy="${POLICY:-shift-and-lift}"
-profile="${TRIPOD_PROFILE:-release}"
-cargo build --profile "$profile" -q --bin tripod
-bin="target/$profile/tripod"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
+source scripts/lib/hil.sh
 printf '[task]\nkind = "walk"\n' > "$tmp/walk.toml"
 config=()
 case "$policy" in
@@ -22,13 +18,10 @@ case "$policy" in
     *) hil_src=(--config "$tmp/walk.toml"); config=(--config "$tmp/walk.toml") ;;
 esac
 for r in $(seq "$rounds"); do
-    rm -f "$tmp/pty"
-    "$bin" hil "${hil_src[@]}" --path-file "$tmp/pty" >/dev/null 2>"$tmp/hil.err" &
-    hil=$!
-    for _ in $(seq 100); do [ -s "$tmp/pty" ] && break; sleep 0.05; done
-    "$bin" deploy --policy "$policy" "${config[@]}" --port "$(cat "$tmp/pty")" \
+    start_hil "${hil_src[@]}"
+    "$bin" deploy --policy "$policy" "${config[@]}" --port "$port" \
         --command 0.1,0,0 --duration "$secs" --log "$tmp/run-$r.mcap" 2>"$tmp/deploy-$r.err" || true
-    kill -INT "$hil"; wait "$hil" || true
+    stop_hil
     grep "timing:" "$tmp/deploy-$r.err" | sed "s/^tripod deploy: timing:/round $r:/"
 done
 # Medians over the rounds.

@@ -10,11 +10,7 @@ cd "$(dirname "$0")/.."
 policy="$1"; shift
 seeds=("${@:-2000 2001 2002}")
 secs="${SECS:-20}"
-profile="${TRIPOD_PROFILE:-release}"
-cargo build --profile "$profile" -q --bin tripod
-bin="target/$profile/tripod"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
+source scripts/lib/hil.sh
 for seed in ${seeds[@]}; do
     steps=$(python3 -c "print(round($secs / 0.02))")
     "$bin" rollout --policy "$policy" --envs 1 --episodes 1 --seed "$seed" \
@@ -27,13 +23,10 @@ c = np.asarray(e.observations)[0, -3:]
 print(",".join(f"{v:.6f}" for v in c), f"{np.mean(e.infos['forward_velocity'][1:]):.4f}", f"{np.mean(e.infos['yaw_rate'][1:]):.4f}")
 PY
 )
-    rm -f "$tmp/pty"
-    "$bin" hil --policy "$policy" --seed "$seed" --path-file "$tmp/pty" >/dev/null 2>"$tmp/hil.err" &
-    hil=$!
-    for _ in $(seq 100); do [ -s "$tmp/pty" ] && break; sleep 0.05; done
-    "$bin" deploy --policy "$policy" --port "$(cat "$tmp/pty")" --command "$cmd" \
+    start_hil --policy "$policy" --seed "$seed"
+    "$bin" deploy --policy "$policy" --port "$port" --command "$cmd" \
         --duration "$secs" --log "$tmp/dep-$seed.mcap" 2>"$tmp/dep.err" || true
-    kill -INT "$hil"; wait "$hil" || true
+    stop_hil
     state=$(grep -oE "(Stopped|SafeStop) \([^)]*\)" "$tmp/dep.err" | head -1)
     python3 - "$seed" "$cmd" "$sim_v" "$sim_w" "$state" "$(tail -1 "$tmp/hil.err")" <<'PY'
 import re, sys

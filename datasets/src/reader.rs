@@ -331,21 +331,20 @@ impl EpisodeReader {
     /// the first file: a gap in the episode ids). Episodes read that took no step hold no
     /// transition and are not counted.
     pub fn incomplete_episodes(&self) -> usize {
-        self.dropped
-            + self
-                .partial
-                .values()
-                .filter(|p| !p.rewards.is_empty())
-                .count()
+        self.dropped + self.open_with_steps()
+    }
+
+    /// Open episodes that took a step (one that took none holds no transition).
+    fn open_with_steps(&self) -> usize {
+        self.partial
+            .values()
+            .filter(|p| !p.rewards.is_empty())
+            .count()
     }
 
     /// The previous recording is over: its open episodes are dropped and counted.
     fn begin_recording(&mut self) {
-        self.dropped += self
-            .partial
-            .values()
-            .filter(|p| !p.rewards.is_empty())
-            .count();
+        self.dropped += self.open_with_steps();
         self.partial.clear();
         self.last_step = None;
         self.next_id = 0;

@@ -46,7 +46,8 @@ impl ActionMap {
 
     /// Position mode: holds each position command within [`Self::max_target_step_rad`] of the
     /// last step's target `previous_rad`, then records the commanded targets there (a no-op
-    /// limit when the step is 0). The env and the robot runtime both apply it.
+    /// limit when the step is 0). The env applies it; the robot runtime holds its goals to the
+    /// same step (`tripod_runtime::safety::limit_targets`, which also clamps to the limits).
     pub fn limit_target_steps(
         &self,
         commands: &mut [MotorCommand; NUM_JOINTS],

@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from . import _native
-from .config import TASKS, build_config, default_config, field_names
+from .config import TASKS, build_config, default_config, env_id, field_names
 from . import envs, vector
 from .envs import LiftLegEnv, StandEnv, TripodEnv, WalkEnv
 from . import errors as _errors
@@ -30,7 +30,7 @@ def _camel(task: str) -> str:
 
 #: Registered ids and their task, derived from the Rust task list (``lift-leg`` is
 #: ``tripod_gym/LiftLeg-v0``, made by ``LiftLegEnv`` and ``make_lift_leg``).
-ENV_IDS = {f"tripod_gym/{_camel(task)}-v0": task for task in TASKS}
+ENV_IDS = {env_id(task): task for task in TASKS}
 
 _CLASSES = {task: f"{_camel(task)}Env" for task in TASKS}
 _VECTOR = {task: "make_" + task.replace("-", "_") for task in TASKS}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-SEED_LIMIT = 2**64
+from .config import SEED_LIMIT
 
 
 def count(text: str) -> int:

@@ -27,8 +27,8 @@ from .errors import ConfigError, TripodIOError
 #: Every task's name, from the Rust registry (``tripod_env::TaskKind::ALL``).
 TASKS: list[str] = list(_native.task_names())
 
-__all__ = ["build_config", "check_task_of", "default_config", "field_names", "leaf_paths",
-           "SECTIONS"]
+__all__ = ["build_config", "check_task_of", "default_config", "env_id", "field_names",
+           "leaf_paths", "SECTIONS"]
 
 #: Top-level sections of the config (each is also a keyword taking a dict).
 SECTIONS = (
@@ -190,7 +190,12 @@ def build_config(
     return _native.normalize_config(merged)
 
 
-def check_task_of(env_id: str, kind: str, task: Any, config: Any, kwargs: Mapping[str, Any]) -> None:
+def env_id(task: str) -> str:
+    """The registered gymnasium id of `task` (``lift-leg`` is ``tripod_gym/LiftLeg-v0``)."""
+    return "tripod_gym/" + "".join(part.capitalize() for part in task.split("-")) + "-v0"
+
+
+def check_task_of(kind: str, task: Any, config: Any, kwargs: Mapping[str, Any]) -> None:
     """An env whose id fixes its task (``tripod_gym/Walk-v0`` is ``walk``) refuses arguments
     that ask for another, instead of letting one silently win: the `task` argument (a name,
     or a ``[task]`` dict with ``kind``), a ``task_kind`` keyword, a ``task={...}`` section and
@@ -212,7 +217,7 @@ def check_task_of(env_id: str, kind: str, task: Any, config: Any, kwargs: Mappin
         if value is not None and value != kind:
             others = ", ".join(f"{t!r}" for t in TASKS if t != kind)
             raise ConfigError(
-                f"{env_id} is the {kind!r} task, but {source} asks for {value!r}: make the id "
+                f"{env_id(kind)} is the {kind!r} task, but {source} asks for {value!r}: make the id "
                 f"of that task instead (tasks: {others}), or leave the kind out",
                 field="task.kind", value=str(value), reason=f"this env is {kind!r}")
 

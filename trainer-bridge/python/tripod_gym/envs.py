@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from . import _native
 from .config import Seeding, build_config, check_seed, check_task_of
 from .datasets import Recordable
-from .errors import COPIES_KEEP, ActionDtypeError, ActionShapeError, ConfigError, ResetNeeded
+from .errors import ActionDtypeError, ActionShapeError, ConfigError, step_native
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
 
@@ -178,8 +178,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._init_args = {"task": task, "config": config, **kwargs}
         if self.task_kind:
             # The class fixes the task: an argument asking for another is an error.
-            env_id = f"{type(self).__name__} (tripod_gym/{type(self).__name__[:-3]}-v0)"
-            check_task_of(env_id, self.task_kind, task, config, kwargs)
+            check_task_of(self.task_kind, task, config, kwargs)
             task = {**task, "kind": self.task_kind} if isinstance(task, dict) else self.task_kind
         toml_text = build_config(task, config, **kwargs)
         self._setup(toml_text)
@@ -220,12 +219,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         act = as_action(action, (NUM_JOINTS,))
-        try:
-            r = self._native.step(act.reshape(1, NUM_JOINTS))
-        except ResetNeeded as e:
-            if self._is_copy:
-                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
-            raise
+        r = step_native(self._native, act.reshape(1, NUM_JOINTS), self._is_copy)
         return (r.observations[0], float(r.rewards[0]), bool(r.terminated[0]), bool(r.truncated[0]),
                 self._info(r.reward_terms[0], r.info[0], bool(r.physics_fault[0])))
 

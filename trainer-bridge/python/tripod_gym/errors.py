@@ -91,6 +91,17 @@ COPIES_KEEP = ("a copy made by pickle or copy.deepcopy keeps the env's arguments
 """What copying an env keeps (the envs pickle for SubprocVecEnv-style transport)."""
 
 
+def step_native(native: Any, actions: Any, is_copy: bool) -> Any:
+    """``native.step(actions)``; on a copy not yet reset, the :class:`ResetNeeded` says what
+    copying kept (:data:`COPIES_KEEP`)."""
+    try:
+        return native.step(actions)
+    except ResetNeeded as e:
+        if is_copy:
+            raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
+        raise
+
+
 class TripodIOError(TripodError, OSError):
     """A file could not be read or written: ``path``."""
 

@@ -27,6 +27,20 @@ def evaluation_name(episodes: int, seed: int, deterministic: bool) -> str:
     return f"evaluation-{mode}-{episodes}ep-seed{seed}.json"
 
 
+def _check_outputs(run: Path, paths: list[Path | None], force: bool) -> None:
+    """Refuses a folder that is not a run, and existing output files unless `force` (nothing
+    is overwritten unasked)."""
+    from .errors import TripodIOError
+
+    if not (run / "config.toml").is_file():
+        raise TripodIOError(f"{run}: not a run folder (no config.toml; `python -m tripod_gym "
+                            f"train` makes one)", path=str(run))
+    for path in paths:
+        if path is not None and Path(path).exists() and not force:
+            raise TripodIOError(f"{path} exists: pass --force to overwrite it, or name another "
+                                f"file", path=str(path))
+
+
 def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456,
              deterministic: bool = True, threads: int | None = None,
              record: Path | None = None, out: Path | None = None,
@@ -38,7 +52,7 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
     ``python -m tripod_gym replay``). An existing `out` or `record` is an error unless
     `force`; everything is checked before anything runs."""
     from .config import check_seed
-    from .errors import ConfigError, TripodIOError
+    from .errors import ConfigError
     from .sb3 import TripodVecEnv
 
     for name, value in (("episodes", episodes), ("n_envs", n_envs)):
@@ -46,14 +60,8 @@ def evaluate(run: Path, episodes: int = 16, n_envs: int = 8, seed: int = 123_456
             raise ConfigError(f"{name} = {value!r}: must be an integer >= 1", field=name,
                               value=str(value), reason=">= 1")
     seed = check_seed(seed)
-    if not (run / "config.toml").is_file():
-        raise TripodIOError(f"{run}: not a run folder (no config.toml; `python -m tripod_gym "
-                            f"train` makes one)", path=str(run))
     out = run / evaluation_name(episodes, seed, deterministic) if out is None else Path(out)
-    for path in (out, record):
-        if path is not None and Path(path).exists() and not force:
-            raise TripodIOError(f"{path} exists: pass --force to overwrite it, or name another "
-                                f"file", path=str(path))
+    _check_outputs(run, [out, record], force)
     config_toml = (run / "config.toml").read_text()
     n_envs = max(1, min(n_envs, episodes))
     raw = TripodVecEnv(n_envs, config=config_toml, num_threads=threads, full_info=True)
@@ -172,18 +180,12 @@ def main(argv: list[str] | None = None) -> None:
 
 def baselines_main(a: argparse.Namespace) -> None:
     """``evaluate RUN --baselines``: see :mod:`tripod_gym.report`."""
-    from .errors import TripodIOError
     from .export import export
     from .report import baselines, format_table
 
     run: Path = a.run
-    if not (run / "config.toml").is_file():
-        raise TripodIOError(f"{run}: not a run folder (no config.toml; `python -m tripod_gym "
-                            f"train` makes one)", path=str(run))
     out = a.out or run / f"baselines-{a.episodes}ep-seed{a.seed}.json"
-    if out.exists() and not a.force:
-        raise TripodIOError(f"{out} exists: pass --force to overwrite it, or name another file",
-                            path=str(out))
+    _check_outputs(run, [out], a.force)
     if not (run / "policy.onnx").exists():
         export(run)
     reports = baselines(str(run), (run / "config.toml").read_text(), a.episodes, a.seed, a.threads)

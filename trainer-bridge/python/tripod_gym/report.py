@@ -100,8 +100,8 @@ def run_episodes(policy: str, config_toml: str, episodes: int, seed: int,
 
     venv = TripodVectorEnv(episodes, config=config_toml, num_threads=threads)
     act = policies.load(policy, config=config_toml, num_envs=episodes, seed=seed).act
-    obs, info = venv.reset(seed=seed)
-    keys = [k for k in info if not k.startswith("_")]
+    obs, reset_info = venv.reset(seed=seed)
+    keys = [k for k in reset_info if not k.startswith("_")]
     first_obs = obs.copy()
     rows: list[list[dict[str, Any]]] = [[] for _ in range(episodes)]
     active = np.ones(episodes, bool)
@@ -114,7 +114,6 @@ def run_episodes(policy: str, config_toml: str, episodes: int, seed: int,
                             **{key: info[key][i] for key in keys}})
             if terminated[i] or truncated[i]:
                 active[i] = False
-    reset_info = {key: venv.reset(seed=seed)[1][key] for key in keys}
     out = []
     for k in range(episodes):
         r = rows[k]

@@ -24,7 +24,7 @@ from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
-from .errors import COPIES_KEEP, ConfigError, ResetNeeded, TripodError
+from .errors import ConfigError, TripodError, step_native
 
 __all__ = ["TripodVecEnv"]
 
@@ -136,12 +136,7 @@ class TripodVecEnv(Recordable, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise TripodError("step_wait() without step_async()")
-        try:
-            r = self._native.step(self._actions)
-        except ResetNeeded as e:
-            if self._is_copy:
-                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
-            raise
+        r = step_native(self._native, self._actions, self._is_copy)
         obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
                                                       r.truncated, r.physics_fault)
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,

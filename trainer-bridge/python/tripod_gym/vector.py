@@ -15,7 +15,7 @@ from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count, check_seed, check_task_of
 from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
-from .errors import COPIES_KEEP, ConfigError, ResetNeeded, SeedError, ShapeError, TripodError
+from .errors import ConfigError, SeedError, ShapeError, TripodError, step_native
 
 __all__ = ["TripodVectorEnv"]
 
@@ -174,12 +174,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
         acts = as_action(actions, (self.num_envs, NUM_JOINTS))
-        try:
-            r = self._native.step(acts)
-        except ResetNeeded as e:
-            if self._is_copy:
-                raise ResetNeeded(f"no running episode: {COPIES_KEEP}") from e
-            raise
+        r = step_native(self._native, acts, self._is_copy)
         obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
                                                       r.truncated, r.physics_fault)
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
@@ -221,22 +216,22 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
 
 def make_stand(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Stand-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/Stand-v0", "stand", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("stand", kwargs), **kwargs)
 
 
 def make_walk(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/Walk-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/Walk-v0", "walk", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("walk", kwargs), **kwargs)
 
 
 def make_lift_leg(num_envs: int = 1, **kwargs: Any) -> TripodVectorEnv:
     """Vector entry point of ``tripod_gym/LiftLeg-v0``."""
-    return TripodVectorEnv(num_envs=num_envs, task=_task("tripod_gym/LiftLeg-v0", "lift-leg", kwargs), **kwargs)
+    return TripodVectorEnv(num_envs=num_envs, task=_task("lift-leg", kwargs), **kwargs)
 
 
-def _task(env_id: str, kind: str, kwargs: dict[str, Any]) -> Any:
+def _task(kind: str, kwargs: dict[str, Any]) -> Any:
     """The registered task, merged into a `task={...}` section dict if one was given; an
     argument asking for another task is an error."""
-    check_task_of(env_id, kind, None, kwargs.get("config"), kwargs)
+    check_task_of(kind, None, kwargs.get("config"), kwargs)
     section = kwargs.pop("task", None)
     return {**section, "kind": kind} if isinstance(section, dict) else kind
