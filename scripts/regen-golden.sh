@@ -6,10 +6,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 version=$(grep -oP 'pub const FORMAT_VERSION: u32 = \K[0-9]+' datasets/src/schema.rs)
-cargo build --release -q --bin tripod
+# (TRIPOD_PROFILE=ci builds the test suite's profile instead: the same numbers, no LTO wait.)
+profile="${TRIPOD_PROFILE:-release}"
+cargo build --profile "$profile" -q --bin tripod
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-./target/release/tripod rollout --task walk --policy zero --envs 2 --episodes 2 \
+"./target/$profile/tripod" rollout --task walk --policy zero --envs 2 --episodes 2 \
     --max-episode-steps 10 --seed 7 --quiet --out "$tmp"
 cp "$tmp/rollout-00000.mcap" "tests/golden/rollout-v$version.mcap"
 echo "wrote tests/golden/rollout-v$version.mcap"

@@ -101,10 +101,11 @@ pub struct SafetyConfig {
     pub max_tilt_rad: f64,
     /// |goal - present position| of any joint, rad (default: 0.6)...
     pub max_tracking_error_rad: f64,
-    /// ...for more than this many consecutive cycles (default: 10, 0.2 s at 50 Hz): a joint
-    /// blocked or dragged, not one lagging a step of its target. A position servo runs
-    /// behind its goal by design (its torque comes from the error): the walking policy's own
-    /// steps make 0.6-0.8 rad for a cycle or two in simulation.
+    /// ...for more than this many consecutive cycles (default: 25, 0.5 s at 50 Hz): a joint
+    /// blocked or dragged, not one lagging its target or carrying load. A position servo runs
+    /// behind its goal by design (its torque comes from the error): in simulation the main
+    /// job's walk holds a stance leg's hip pitch 0.6-1.0 rad behind its goal for up to 16
+    /// cycles while another leg swings (10 cycles safe-stopped every deployed run).
     pub max_tracking_error_cycles: u32,
     /// |present current| of any servo, A (default: 5.0: above the default motor's 4.5 A
     /// limit, which the servo's own limiter holds in normal work; beyond it the limiter or
@@ -137,7 +138,7 @@ impl Default for SafetyConfig {
         Self {
             max_tilt_rad: 0.8,
             max_tracking_error_rad: 0.6,
-            max_tracking_error_cycles: 10,
+            max_tracking_error_cycles: 25,
             max_current_a: 5.0,
             max_temperature_c: 70.0,
             max_missed_cycles: 1,

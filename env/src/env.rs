@@ -165,6 +165,9 @@ pub struct TripodEnv {
     info: [f64; INFO_DIM],
     episode_rng: RngState,
     joint_effort_nm: [f64; NUM_JOINTS],
+    /// Per joint, consecutive control steps with its target beyond
+    /// `task.max_tracking_error_rad` of its measured angle.
+    tracking_over_steps: [usize; NUM_JOINTS],
 }
 
 /// The full state of an env's random generator (ChaCha8: key, stream, position). Captured at
@@ -226,6 +229,7 @@ impl TripodEnv {
             info: [0.0; INFO_DIM],
             episode_rng: RngState::default(),
             joint_effort_nm: [0.0; NUM_JOINTS],
+            tracking_over_steps: [0; NUM_JOINTS],
         })
     }
 
@@ -348,6 +352,7 @@ impl TripodEnv {
         // The rate limit starts from the pose the motors hold at reset.
         self.position_targets_rad = init.joint_pos_rad;
         self.joint_effort_nm = [0.0; NUM_JOINTS];
+        self.tracking_over_steps = [0; NUM_JOINTS];
         self.elapsed_steps = 0;
         self.episode_running = true;
         let dr = &cfg.randomization;
@@ -415,6 +420,24 @@ impl TripodEnv {
             state.tilt_rad(),
             power_w,
         ];
+    }
+
+    /// Counts, per joint in position mode, the control steps its (rate-limited) target has
+    /// been beyond `task.max_tracking_error_rad` of its encoder reading; whether one has
+    /// been for more than `max_tracking_error_steps` (the robot runtime's safety stop).
+    fn tracking_stop(&mut self) -> bool {
+        let cfg = &self.episode.config;
+        let limit = cfg.task.max_tracking_error_rad;
+        if limit <= 0.0 || cfg.motor.mode != ControlMode::Position {
+            return false;
+        }
+        let mut stop = false;
+        for (j, over) in self.tracking_over_steps.iter_mut().enumerate() {
+            let error = (self.position_targets_rad[j] - self.readings.joint_pos_rad[j]).abs();
+            *over = if error > limit { *over + 1 } else { 0 };
+            stop |= *over > cfg.task.max_tracking_error_steps;
+        }
+        stop
     }
 
     /// Advances one control step. `action` is checked first (length, finite, range); on error
@@ -586,7 +609,16 @@ impl TripodEnv {
             self.observe(&state);
             let cfg = &self.episode.config;
             let task = cfg.task.kind.task();
-            let terminated = task.terminated(&cfg.task, &state);
+            task.advance(
+                &cfg.task,
+                &mut self.task,
+                &state,
+                &self.readings.foot_contact,
+                dt * decimation as f64,
+            );
+            let stopped = self.tracking_stop();
+            let cfg = &self.episode.config;
+            let terminated = task.terminated(&cfg.task, &state) || stopped;
             let truncated = !terminated && self.elapsed_steps >= cfg.task.max_episode_steps;
             let inputs = RewardInputs {
                 cfg: &cfg.task,

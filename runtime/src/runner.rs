@@ -193,7 +193,7 @@ impl<'a> Loop<'a> {
             last: SensorReadings::default(),
             task: TaskState {
                 command: opts.command,
-                lift_leg: 0,
+                ..TaskState::default()
             },
             jitter: Vec::new(),
             work: Vec::new(),

@@ -233,8 +233,8 @@ def test_the_default_walk_budget_is_the_one_the_readme_quotes() -> None:
 
     budget = load_hyperparams("ppo", "tripod_gym/Walk-v0")["n_timesteps"]
     readme = (ROOT / "README.md").read_text()
-    quoted = re.search(r"main job's (\d+)M steps", readme)
-    assert quoted and budget == int(quoted.group(1)) * 1_000_000
+    quoted = re.search(r"main job's ([\d.]+)M steps", readme)
+    assert quoted and budget == float(quoted.group(1)) * 1_000_000
     # The main job trains with that default, not a number of its own.
     script = (ROOT / "scripts" / "main.sh").read_text()
     command = re.search(r"^\S*python -m tripod_gym train .*(?:\\\n.*)*", script, re.M)

@@ -76,6 +76,32 @@ def test_rust_and_onnxruntime_match_sb3_predict_on_recorded_observations(
     assert np.abs(expected).max() > 0.01, "a policy that outputs zeros would pass vacuously"
 
 
+def test_the_walk_policy_is_mirror_symmetric_in_sb3_onnxruntime_and_rust(runs: dict[str, Path]) -> None:
+    """Walk trains tripod_gym.symmetry.MirrorPolicy: mirrored observations give mirrored
+    actions, in every runtime the policy runs in (observations in any memory order)."""
+    from tripod_gym.symmetry import MirrorPolicy, mirror_maps
+    from stable_baselines3 import PPO
+
+    run = runs["ppo"]
+    assert isinstance(PPO.load(run / "model.zip", device="cpu").policy, MirrorPolicy)
+    maps = mirror_maps("walk")
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        rms = pickle.load(f).obs_rms
+    rng = np.random.default_rng(3)
+    obs = (rng.normal(size=(256, rms.mean.size)) * np.sqrt(rms.var) + rms.mean).astype(np.float32)
+    mirrored = np.ascontiguousarray(maps.mirror_obs(obs))
+    session = ort.InferenceSession(str(run / "policy.onnx"))
+    for act in (lambda o: _sb3_predict(run, "ppo", o),
+                lambda o: session.run(None, {"observation": o})[0],
+                policies.load(run, num_envs=len(obs)).act):
+        a, b = act(obs), act(mirrored)
+        assert np.abs(maps.mirror_action(a) - b).max() <= 1e-5
+        assert np.abs(a - maps.mirror_action(a)).max() > 1e-3, "a symmetric input set proves nothing"
+    # A Fortran-order batch is the same observations (it once read as the buffer's order).
+    rust = policies.load(run, num_envs=len(obs))
+    assert np.array_equal(rust.act(np.asfortranarray(obs)), rust.act(obs))
+
+
 def test_the_file_states_its_contract_in_one_self_contained_file(runs: dict[str, Path]) -> None:
     run = runs["ppo"]
     model = onnx.load(str(run / "policy.onnx"))
@@ -129,8 +155,21 @@ def test_golden_file_pins_the_format() -> None:
     assert {k: v for k, v in now_map.items() if k in golden_map} == golden_map
     assert {k: v for k, v in now_map.items() if k not in golden_map} == {"max_target_step_rad": 0.0}
     assert "solver_iterations" in meta_golden[key]
-    assert tomllib.loads(meta_now[key]) == tomllib.loads(
-        _native.normalize_config(tomllib.loads(meta_golden[key])))
+    now_cfg = tomllib.loads(meta_now[key])
+    then_cfg = tomllib.loads(_native.normalize_config(tomllib.loads(meta_golden[key])))
+    # Walk's reward changed by design since (README "Learned gaits"): fields the golden file
+    # spells out keep its values, fields it lacks read as today's defaults.
+    written = tomllib.loads(meta_golden[key])["task"]
+    for field in ("yaw_rate_sigma_rad_per_s",):
+        assert then_cfg["task"][field] == written[field] != now_cfg["task"][field]
+        del then_cfg["task"][field], now_cfg["task"][field]
+    for weight in ("yaw_rate_tracking", "action_rate"):
+        assert then_cfg["task"]["weights"][weight] == written["weights"][weight]
+        del then_cfg["task"]["weights"][weight], now_cfg["task"]["weights"][weight]
+    for field in ("tracking_window_secs", "min_air_time_secs"):
+        assert field not in written and then_cfg["task"][field] == now_cfg["task"][field]
+    assert "air_time" not in written["weights"]
+    assert now_cfg == then_cfg
 
 
 def _rewrite(src: Path, dst: Path, edit: Any) -> Path:

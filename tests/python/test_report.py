@@ -39,3 +39,43 @@ def test_every_policy_meets_the_same_commands_and_the_numbers_hang_together() ->
     assert np.isfinite(gait["mean"]["energy_per_metre_j_per_m"])
     table = format_table([zero, gait]).splitlines()
     assert len(table) == 3 and table[1].startswith("zero") and table[2].startswith("shift-and-lift")
+
+
+def test_the_lift_leg_report_says_how_long_the_lifted_foot_stays_up() -> None:
+    config = build_config("lift-leg", task_max_episode_steps=150)
+    zero = policy_report("zero", config, episodes=2, seed=5)
+    gait = policy_report("shift-and-lift", config, episodes=2, seed=5)
+    for rep in (zero, gait):
+        for r in rep["episodes"]:
+            assert r["lifted_leg"] in (0, 1, 2)
+    # Standing on three feet lifts nothing; a gait that swings each leg in turn lifts the
+    # episode's foot for part of the time.
+    assert all(r["lifted_foot_fraction"] == 0.0 for r in zero["episodes"])
+    assert all(0.0 < r["lifted_foot_fraction"] < 0.8 for r in gait["episodes"])
+    assert "lifted" in format_table([zero, gait]).splitlines()[0]
+
+
+def test_robustness_overrides_change_the_run_config_and_nothing_else() -> None:
+    import tomllib
+
+    from tripod_gym.config import override_config, parse_set
+
+    base = build_config("walk", motor_max_target_rate_rad_per_s=16.0)
+    sets = parse_set(["sim_backend=rapier", "randomization_enabled=true",
+                      "robot_mass_preset=simple"])
+    assert sets == {"sim_backend": "rapier", "randomization_enabled": True,
+                    "robot_mass_preset": "simple"}
+    a, b = tomllib.loads(base), tomllib.loads(override_config(base, **sets))
+    assert b["sim"]["backend"] == "rapier" and b["randomization"]["enabled"] is True
+    assert b["motor"] == a["motor"] and b["task"] == a["task"]
+    # The preset replaces the inertials even though the run's config spells them out.
+    assert b["robot"]["thigh"] != a["robot"]["thigh"]
+    mass = lambda t: sum(t["robot"][k]["mass_kg"] * (1 if k == "platform" else 3)  # noqa: E731
+                         for k in ("platform", "hip", "thigh", "shank"))
+    assert abs(mass(a) - mass(b)) < 1e-9
+    import pytest
+
+    from tripod_gym.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        parse_set(["sim_backend"])

@@ -81,10 +81,13 @@ impl NativePolicy {
             let (n, dim) = (self.num_envs, self.obs_dim);
             let out = PyArray2::<f32>::zeros(py, [n, NUM_JOINTS], false);
             let copied;
-            let obs_slice = match obs.as_slice() {
-                Ok(s) => s,
-                Err(_) => {
-                    copied = obs.as_array().iter().copied().collect::<Vec<f32>>();
+            let view = obs.as_array();
+            // ndarray's slice is only the row-major (C-order) one; numpy's `as_slice` also
+            // hands out a Fortran-order buffer, whose rows are not the observations.
+            let obs_slice = match view.as_slice() {
+                Some(s) => s,
+                None => {
+                    copied = view.iter().copied().collect::<Vec<f32>>();
                     &copied
                 }
             };

@@ -149,6 +149,8 @@ impl HilRobot {
         let mut cfg = cfg.clone();
         // The robot's life is one episode; a fall ends it (physics then holds the last state).
         cfg.task.max_episode_steps = usize::MAX / 2;
+        // A blocked joint is the runtime's to stop (its safety check), not the simulation's.
+        cfg.task.max_tracking_error_rad = 0.0;
         // A robot is continuous: its servos act on a goal as it arrives and its sensors read
         // the state of the moment. So the simulation advances one physics step at a time, not
         // a policy's control step: stepping whole control steps on its own clock delayed a

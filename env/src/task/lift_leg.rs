@@ -40,6 +40,7 @@ impl Task for LiftLeg {
             lift_leg: cfg
                 .lift_leg
                 .unwrap_or_else(|| rng.random_range(0..NUM_LEGS)),
+            ..TaskState::default()
         }
     }
 
@@ -69,8 +70,8 @@ mod tests {
         // Foot c (index 2) is lifted to 4.5 cm: 2.5 cm clear of its 2 cm radius, half of the
         // 5 cm saturation. Of the other two, only a is in contact.
         let task = TaskState {
-            command: [0.0; 3],
             lift_leg: 2,
+            ..TaskState::default()
         };
         let s = state();
         let inp = inputs(&cfg, &task, &s);
@@ -104,8 +105,8 @@ mod tests {
         let mut obs = [9.0f32; 3];
         LiftLeg.write_observation(
             &TaskState {
-                command: [0.0; 3],
                 lift_leg: 1,
+                ..TaskState::default()
             },
             &mut obs,
         );

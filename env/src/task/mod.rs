@@ -19,8 +19,9 @@
 //! | `alive` | `w_alive` while not terminated | all |
 //! | `height` | `-w_height (h - h*)^2` | stand, walk |
 //! | `upright` | `-w_upright (1 - n_z)` | all |
-//! | `lin_vel_tracking` | `w_lin exp(-abs(v_xy - c_xy)^2 / sigma_v^2)`, `v_xy` in the heading frame | walk |
-//! | `yaw_rate_tracking` | `w_yaw exp(-(w_z - c_yaw)^2 / sigma_w^2)` | walk |
+//! | `lin_vel_tracking` | `w_lin exp(-abs(v̄_xy - c_xy)^2 / sigma_v^2)`, `v̄_xy` the heading-frame velocity low-passed over `tracking_window_secs` | walk |
+//! | `yaw_rate_tracking` | `w_yaw exp(-(w̄_z - c_yaw)^2 / sigma_w^2)`, `w̄_z` the yaw rate low-passed alike | walk |
+//! | `air_time` | `-w_air sum over feet touching down of max(t_min - t_air, 0)`, `t_air` the time the foot was off the ground, s | walk |
 //! | `foot_clearance` | `w_clear min(z_foot - r_foot, h_lift) / h_lift`, lifted foot | lift-leg |
 //! | `support` | `w_support (feet in contact among the other two) / 2` | lift-leg |
 //! | `ctrl` | `-w_ctrl mean(a^2)` | all |
@@ -28,7 +29,9 @@
 //! | `energy` | `-w_energy sum_j max(P_j, 0) dt` over the control period, J | all |
 //!
 //! Every task ends an episode when the platform tilts beyond `max_tilt_rad` or the body
-//! touches the ground ([`fallen`]).
+//! touches the ground ([`fallen`]), and, when `max_tracking_error_rad` is set, when a joint
+//! stays that far from its target as long as the robot runtime's safety stop allows (the
+//! env checks it: it needs the targets).
 
 use std::sync::OnceLock;
 
@@ -54,6 +57,19 @@ pub trait Task: Sync {
     /// Writes the task's observation block (length of [`Task::command_block`]).
     fn write_observation(&self, state: &TaskState, out: &mut [f32]) {
         let _ = (state, out);
+    }
+    /// Advances the task's running state after each control step of `dt_secs`, from the
+    /// state and the feet's contact readings, before the reward is computed (default:
+    /// nothing to advance).
+    fn advance(
+        &self,
+        cfg: &TaskConfig,
+        task: &mut TaskState,
+        state: &RobotState,
+        foot_contact: &[bool; NUM_LEGS],
+        dt_secs: f64,
+    ) {
+        let _ = (cfg, task, state, foot_contact, dt_secs);
     }
     /// Pushes the reward terms, the same names in the same order on every call.
     fn reward(&self, inp: &RewardInputs, terms: &mut RewardTerms);
@@ -217,15 +233,18 @@ pub struct RewardWeights {
     pub upright: f64,
     /// Planar velocity tracking (default: 2.0).
     pub lin_vel_tracking: f64,
-    /// Yaw-rate tracking (default: 0.5).
+    /// Yaw-rate tracking (default: 1.0).
     pub yaw_rate_tracking: f64,
+    /// Steps shorter than `min_air_time_secs`, per second short at each touchdown, 1/s
+    /// (default: 20).
+    pub air_time: f64,
     /// Lifted foot's clearance (default: 2.0).
     pub foot_clearance: f64,
     /// Support feet in contact (default: 0.5).
     pub support: f64,
     /// Mean squared action (default: 0.02).
     pub ctrl: f64,
-    /// Mean squared action change (default: 0.05).
+    /// Mean squared action change (default: 0.2).
     pub action_rate: f64,
     /// Electrical energy drawn, 1/J (default: 0.005).
     pub energy: f64,
@@ -238,11 +257,12 @@ impl Default for RewardWeights {
             height: 50.0,
             upright: 1.0,
             lin_vel_tracking: 2.0,
-            yaw_rate_tracking: 0.5,
+            yaw_rate_tracking: 1.0,
+            air_time: 20.0,
             foot_clearance: 2.0,
             support: 0.5,
             ctrl: 0.02,
-            action_rate: 0.05,
+            action_rate: 0.2,
             energy: 0.005,
         }
     }
@@ -258,6 +278,14 @@ pub struct TaskConfig {
     pub max_episode_steps: usize,
     /// Termination: platform tilt beyond this, rad (default: 0.7, 40 deg).
     pub max_tilt_rad: f64,
+    /// Termination: a joint in position mode whose target is further than this from its
+    /// measured angle for more than `max_tracking_error_steps` consecutive control steps
+    /// ends the episode, as the robot runtime's safety stop does (a joint blocked or
+    /// pressing; tripod-driver's `SafetyConfig`: 0.6 rad, 10 cycles); 0 turns it off, rad
+    /// (default: 0).
+    pub max_tracking_error_rad: f64,
+    /// Termination: see `max_tracking_error_rad`, control steps (default: 10).
+    pub max_tracking_error_steps: usize,
     /// Target platform height; absent means the nominal pose's standing height, m
     /// (default: absent, 0.31 m for the prototype).
     pub target_height_m: Option<f64>,
@@ -271,8 +299,16 @@ pub struct TaskConfig {
     pub command_yaw_rate_rad_per_s: [f64; 2],
     /// Walk: tracking tolerance sigma_v, m/s (default: 0.1).
     pub lin_vel_sigma_m_per_s: f64,
-    /// Walk: tracking tolerance sigma_w, rad/s (default: 0.3).
+    /// Walk: tracking tolerance sigma_w, rad/s (default: 0.15).
     pub yaw_rate_sigma_rad_per_s: f64,
+    /// Walk: time constant of the first-order low-pass on the heading-frame velocity and
+    /// yaw rate that the tracking terms compare with the command; 0 compares the
+    /// instantaneous values, s (default: 0.5). A statically stable gait moves its body in
+    /// bursts within each step, so what it can track is the speed over about a gait cycle.
+    pub tracking_window_secs: f64,
+    /// Walk: the shortest time a foot should stay off the ground in a step; shorter steps
+    /// (hops, shuffles, a vibrating foot) are penalised by `air_time`, s (default: 0.2).
+    pub min_air_time_secs: f64,
     /// LiftLeg: which foot to lift (0, 1, 2); absent means sampled per episode
     /// (default: absent).
     pub lift_leg: Option<usize>,
@@ -288,13 +324,17 @@ impl Default for TaskConfig {
             kind: TaskKind::Stand,
             max_episode_steps: 1000,
             max_tilt_rad: 0.7,
+            max_tracking_error_rad: 0.0,
+            max_tracking_error_steps: 10,
             target_height_m: None,
             reset_joint_noise_rad: 0.02,
             command_forward_m_per_s: [0.0, 0.2],
             command_lateral_m_per_s: [-0.05, 0.05],
             command_yaw_rate_rad_per_s: [-0.3, 0.3],
             lin_vel_sigma_m_per_s: 0.1,
-            yaw_rate_sigma_rad_per_s: 0.3,
+            yaw_rate_sigma_rad_per_s: 0.15,
+            tracking_window_secs: 0.5,
+            min_air_time_secs: 0.2,
             lift_leg: None,
             lift_height_m: 0.05,
             weights: RewardWeights::default(),
@@ -311,6 +351,13 @@ impl TaskConfig {
             self.max_tilt_rad,
             0.01,
             std::f64::consts::PI,
+        )?;
+        validate::in_range(
+            prefix,
+            "max_tracking_error_rad",
+            self.max_tracking_error_rad,
+            0.0,
+            10.0,
         )?;
         if let Some(h) = self.target_height_m {
             validate::positive(prefix, "target_height_m", h)?;
@@ -350,6 +397,20 @@ impl TaskConfig {
             "yaw_rate_sigma_rad_per_s",
             self.yaw_rate_sigma_rad_per_s,
         )?;
+        validate::in_range(
+            prefix,
+            "tracking_window_secs",
+            self.tracking_window_secs,
+            0.0,
+            60.0,
+        )?;
+        validate::in_range(
+            prefix,
+            "min_air_time_secs",
+            self.min_air_time_secs,
+            0.0,
+            60.0,
+        )?;
         if let Some(leg) = self.lift_leg {
             if leg >= NUM_LEGS {
                 return Err(Error::invalid(
@@ -368,6 +429,7 @@ impl TaskConfig {
             ("upright", w.upright),
             ("lin_vel_tracking", w.lin_vel_tracking),
             ("yaw_rate_tracking", w.yaw_rate_tracking),
+            ("air_time", w.air_time),
             ("foot_clearance", w.foot_clearance),
             ("support", w.support),
             ("ctrl", w.ctrl),
@@ -393,6 +455,14 @@ pub struct TaskState {
     pub command: [f64; 3],
     /// LiftLeg: the foot to lift.
     pub lift_leg: usize,
+    /// Walk: forward and lateral velocity in the heading frame (m/s) and yaw rate (rad/s),
+    /// low-passed over `tracking_window_secs` (zero at reset: the robot starts at rest).
+    pub filtered_velocity: [f64; 3],
+    /// Walk: per foot, the time it has been off the ground, s (0 while in contact).
+    pub foot_air_secs: [f64; NUM_LEGS],
+    /// Walk: per foot, how long it was off the ground if it touched down in this control
+    /// step, else 0, s.
+    pub touchdown_air_secs: [f64; NUM_LEGS],
 }
 
 /// What the reward reads.

@@ -28,7 +28,7 @@ from .errors import ConfigError, TripodIOError
 TASKS: list[str] = list(_native.task_names())
 
 __all__ = ["build_config", "check_task_of", "default_config", "env_id", "field_names",
-           "leaf_paths", "SECTIONS"]
+           "leaf_paths", "override_config", "parse_set", "SECTIONS"]
 
 #: Top-level sections of the config (each is also a keyword taking a dict).
 SECTIONS = (
@@ -188,6 +188,40 @@ def build_config(
             continue
         _place(name, _plain(value), merged)
     return _native.normalize_config(merged)
+
+
+def parse_set(items: list[str] | None) -> dict[str, Any]:
+    """The keywords of repeated ``--set KEY=VALUE`` options (train, evaluate): each value as
+    TOML reads it (``1e-3``, ``true``, ``[0.1, 0.2]``), else as text. A malformed item is a
+    :class:`ConfigError`."""
+    bad = [kv for kv in items or [] if "=" not in kv or not kv.split("=", 1)[0].strip()]
+    if bad:
+        raise ConfigError(f"--set {bad[0]!r}: expected KEY=VALUE, e.g. --set task_max_episode_steps=500",
+                          field="--set")
+    out: dict[str, Any] = {}
+    for kv in items or []:
+        key, text = kv.split("=", 1)
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = text
+    return out
+
+
+#: The robot tables a mass preset sets (replaced, not merged, by :func:`override_config`).
+_INERTIAL_TABLES = ("platform", "hip", "thigh", "shank")
+
+
+def override_config(config_toml: str, **kwargs: Any) -> str:
+    """A complete config (a run's ``config.toml``) with keywords changed, as
+    :func:`build_config` takes them. ``robot_mass_preset`` replaces the config's link
+    inertials by the preset's (a complete config spells them out, which would otherwise win
+    over the preset)."""
+    base = tomllib.loads(config_toml)
+    if kwargs.get("robot_mass_preset") is not None:
+        for table in _INERTIAL_TABLES:
+            base.get("robot", {}).pop(table, None)
+    return build_config(None, base, **kwargs)
 
 
 def env_id(task: str) -> str:

@@ -103,15 +103,24 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | alive | ``w_alive`` while not terminated | 1.0 | all |
     | height | ``-w_height (h - h*)^2`` | 50 1/m^2 | stand, walk |
     | upright | ``-w_upright (1 - n_z)`` | 1.0 | all |
-    | lin_vel_tracking | ``w_lin exp(-abs(v_xy - c_xy)^2 / sigma_v^2)``, heading frame | 2.0 | walk |
-    | yaw_rate_tracking | ``w_yaw exp(-(w_z - c_yaw)^2 / sigma_w^2)`` | 0.5 | walk |
+    | lin_vel_tracking | ``w_lin exp(-abs(v̄_xy - c_xy)^2 / sigma_v^2)``, heading frame, ``v̄`` low-passed (below) | 2.0 | walk |
+    | yaw_rate_tracking | ``w_yaw exp(-(w̄_z - c_yaw)^2 / sigma_w^2)``, ``w̄`` low-passed | 1.0 | walk |
+    | air_time | ``-w_air sum max(t_min - t_air, 0)`` over the feet touching down | 20 1/s | walk |
     | foot_clearance | ``w_clear min(z_foot - r_foot, h_lift) / h_lift`` (lifted foot) | 2.0 | lift-leg |
     | support | ``w_support (support feet in contact) / 2`` | 0.5 | lift-leg |
     | ctrl | ``-w_ctrl mean(a^2)`` | 0.02 | all |
-    | action_rate | ``-w_rate mean((a - a')^2)`` | 0.05 | all |
+    | action_rate | ``-w_rate mean((a - a')^2)`` | 0.2 | all |
     | energy | ``-w_energy sum_j max(P_j, 0) dt`` over the control step | 0.005 1/J | all |
 
     This task's terms: {reward_terms}.
+
+    Walk's tracking compares the command with the velocity and yaw rate low-passed over
+    ``task.tracking_window_secs`` (default 0.5 s, a first-order filter; 0 compares the
+    instantaneous values): a statically walking tripod surges and turns within each step, so
+    the speed it can hold is the one over a gait cycle. The tolerances are half the command
+    ranges (``sigma_v`` 0.1 m/s, ``sigma_w`` 0.15 rad/s). ``air_time`` charges each touchdown
+    by how much the step fell short of ``task.min_air_time_secs`` (default 0.2 s): without it
+    PPO learns a shuffle of 8-10 hops per foot per second.
 
     ## Starting state
     The nominal pose (``robot.nominal_pose_rad``) plus uniform joint noise of
@@ -121,7 +130,10 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Episode end
     - Termination: platform tilt above ``task.max_tilt_rad`` (default 0.7 rad), platform or
-      leg-link ground contact, or a physics fault (``info["physics_fault"]`` is True; the
+      leg-link ground contact, a joint held more than ``task.max_tracking_error_rad`` off its
+      target for more than ``task.max_tracking_error_steps`` control steps (the robot
+      runtime's safety stop; default off, Walk's hyperparameters train with 0.6 rad and 10),
+      or a physics fault (``info["physics_fault"]`` is True; the
       world is rebuilt at the next reset, the process and other envs are unaffected).
     - Truncation: ``task.max_episode_steps`` control steps (default 1000 = 20 s at 50 Hz);
       the env truncates itself, so it is registered without a ``TimeLimit`` wrapper.

@@ -157,11 +157,17 @@ def main(argv: list[str] | None = None) -> None:
                    help="the statistics' JSON file (default: RUN/evaluation-MODE-Nep-seedS.json)")
     p.add_argument("--force", action="store_true",
                    help="overwrite an existing --out or --record file")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="with --baselines: evaluate under a changed config, e.g. --set "
+                        "sim_backend=rapier, --set randomization_enabled=true (domain "
+                        "randomisation and pushes), --set robot_mass_preset=simple (repeatable)")
     p.add_argument("--baselines", action="store_true",
                    help="instead: the per-episode report (tracking errors, reward shares, falls, "
                         "energy per metre) of the run, the zero policy and the scripted gaits on "
                         "seeds SEED..SEED+EPISODES-1 (written to RUN/baselines-Nep-seedS.json)")
     a = p.parse_args(argv)
+    if a.set and not a.baselines:
+        p.error("--set needs --baselines (the plain evaluation uses the run's own config)")
     if a.baselines:
         baselines_main(a)
         return
@@ -180,16 +186,26 @@ def main(argv: list[str] | None = None) -> None:
 
 def baselines_main(a: argparse.Namespace) -> None:
     """``evaluate RUN --baselines``: see :mod:`tripod_gym.report`."""
+    from .config import override_config, parse_set
     from .export import export
     from .report import baselines, format_table
 
     run: Path = a.run
-    out = a.out or run / f"baselines-{a.episodes}ep-seed{a.seed}.json"
+    overrides = parse_set(a.set)
+    # Each changed config gets its own file (nothing overwrites another evaluation).
+    tag = "".join(f"-{k}={v}" for k, v in overrides.items()).replace("/", "_").replace(" ", "")
+    out = a.out or run / f"baselines-{a.episodes}ep-seed{a.seed}{tag}.json"
     _check_outputs(run, [out], a.force)
+    config_toml = (run / "config.toml").read_text()
+    if overrides:
+        config_toml = override_config(config_toml, **overrides)
     if not (run / "policy.onnx").exists():
         export(run)
-    reports = baselines(str(run), (run / "config.toml").read_text(), a.episodes, a.seed, a.threads)
-    print(f"{a.episodes} episodes per policy, seeds {a.seed}..{a.seed + a.episodes - 1} "
+    reports = baselines(str(run), config_toml, a.episodes, a.seed, a.threads)
+    for r in reports:
+        r["config_overrides"] = overrides
+    changed = f", config with {', '.join(a.set)}" if a.set else ""
+    print(f"{a.episodes} episodes per policy, seeds {a.seed}..{a.seed + a.episodes - 1}{changed} "
           f"(tracking errors: step by step and over 1 s windows; shares of each term's maximum)")
     print(format_table(reports))
     out.write_text(json.dumps(reports, indent=2))

@@ -5,7 +5,9 @@ from observation to action, the policy file every consumer runs (the ``tripod`` 
 The graph holds, in order: VecNormalize's observation normalisation and clip
 (``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)``), the deterministic actor
 (PPO: the policy MLP and ``action_net``; SAC: ``latent_pi``, ``mu`` and the tanh squash,
-rescaled to the action bounds), and the action clipping that SB3's ``predict`` applies. Input
+rescaled to the action bounds), and the action clipping that SB3's ``predict`` applies. A
+mirror-symmetric PPO policy (:class:`tripod_gym.symmetry.MirrorPolicy`) runs its MLP on the
+normalised observation and on its mirror, and averages the first with the mirrored second. Input
 ``observation`` ``[batch, obs_dim]``, output ``action`` ``[batch, 9]``, float32.
 
 The exporter builds the graph with ``onnx.helper`` from the trained weights, at opset 17, in
@@ -63,6 +65,9 @@ class ActorSpec:
     obs_var: NDArray[np.float64] | None = None
     obs_epsilon: float = 1e-8
     obs_clip: float = 10.0
+    #: Mirror symmetrisation: ``(M_s, M_a)``, the signed permutation matrices of the
+    #: observation and action (None: a plain MLP).
+    mirror: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     #: Extra metadata entries (algo, run).
     info: dict[str, str] = field(default_factory=dict)
 
@@ -78,10 +83,19 @@ def reference_forward(spec: ActorSpec, obs: NDArray[Any]) -> NDArray[np.float32]
         "ELU": lambda v: np.where(v > 0, v, np.expm1(np.minimum(v, 0.0))),
         "Sigmoid": lambda v: 1.0 / (1.0 + np.exp(-v))}
     act = acts[spec.activation]
-    for k, (w, b) in enumerate(spec.layers):
-        x = x @ np.asarray(w, np.float64).T + b
-        if k < len(spec.layers) - 1:
-            x = act(x)
+
+    def mlp(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        for k, (w, b) in enumerate(spec.layers):
+            x = x @ np.asarray(w, np.float64).T + b
+            if k < len(spec.layers) - 1:
+                x = act(x)
+        return x
+
+    if spec.mirror is None:
+        x = mlp(x)
+    else:
+        m_obs, m_act = spec.mirror
+        x = 0.5 * (mlp(x) + mlp(x @ m_obs.T) @ m_act.T)
     low, high = spec.action_low.astype(np.float64), spec.action_high.astype(np.float64)
     if spec.squash:
         x = low + 0.5 * (np.tanh(x) + 1.0) * (high - low)
@@ -102,8 +116,21 @@ def build_onnx(spec: ActorSpec, config_toml: str) -> bytes:
     nodes: list[Any] = []
 
     def const(name: str, value: NDArray[Any]) -> str:
-        inits.append(numpy_helper.from_array(np.asarray(value, np.float32), name))
+        if name not in {i.name for i in inits}:
+            inits.append(numpy_helper.from_array(np.asarray(value, np.float32), name))
         return name
+
+    def mlp(x: str, branch: str) -> str:
+        """The MLP's nodes on `x` (the weights are shared between branches)."""
+        for k, (w, b) in enumerate(spec.layers):
+            y = f"{branch}layer{k}"
+            nodes.append(helper.make_node("Gemm", [x, const(f"layer{k}.weight", w),
+                                                   const(f"layer{k}.bias", b)], [y], transB=1))
+            x = y
+            if k < len(spec.layers) - 1:
+                nodes.append(helper.make_node(_ACTIVATIONS[spec.activation], [x], [f"{y}.act"]))
+                x = f"{y}.act"
+        return x
 
     x = "observation"
     if spec.obs_mean is not None and spec.obs_var is not None:
@@ -114,14 +141,18 @@ def build_onnx(spec: ActorSpec, config_toml: str) -> bytes:
                                                const("obs_clip_high", np.array(spec.obs_clip))],
                                       ["obs_normalised"]))
         x = "obs_normalised"
-    for k, (w, b) in enumerate(spec.layers):
-        y = f"layer{k}"
-        nodes.append(helper.make_node("Gemm", [x, const(f"layer{k}.weight", w), const(f"layer{k}.bias", b)],
-                                      [y], transB=1))
-        x = y
-        if k < len(spec.layers) - 1:
-            nodes.append(helper.make_node(_ACTIVATIONS[spec.activation], [x], [f"{y}.act"]))
-            x = f"{y}.act"
+    if spec.mirror is None:
+        x = mlp(x, "")
+    else:
+        m_obs, m_act = spec.mirror
+        nodes.append(helper.make_node("MatMul", [x, const("mirror_obs", m_obs.T)], ["obs_mirrored"]))
+        own = mlp(x, "")
+        mirrored = mlp("obs_mirrored", "mirrored.")
+        nodes.append(helper.make_node("MatMul", [mirrored, const("mirror_action", m_act.T)],
+                                      ["mirrored.action"]))
+        nodes.append(helper.make_node("Add", [own, "mirrored.action"], ["branch_sum"]))
+        nodes.append(helper.make_node("Mul", ["branch_sum", const("half", np.array(0.5))], ["symmetric"]))
+        x = "symmetric"
     low, high = np.asarray(spec.action_low, np.float32), np.asarray(spec.action_high, np.float32)
     if spec.squash:
         nodes.append(helper.make_node("Tanh", [x], ["squashed"]))
@@ -157,6 +188,7 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     policy = model.policy
+    mirror = None
 
     def linears(seq: torch.nn.Module) -> list[torch.nn.Linear]:
         mods = list(seq.children()) if isinstance(seq, torch.nn.Sequential) else [seq]
@@ -171,8 +203,13 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
             raise ExportError("PPO with gSDE or a squashed output: the exporter handles the Gaussian MLP policy")
         if not isinstance(policy.pi_features_extractor, FlattenExtractor):
             raise ExportError(f"features extractor {type(policy.pi_features_extractor).__name__}: only Flatten")
-        layers = linears(policy.mlp_extractor.policy_net) + [policy.action_net]
+        from .symmetry import MirrorPolicy
+
+        head: Any = policy.action_net.linear if isinstance(policy, MirrorPolicy) else policy.action_net
+        layers = linears(policy.mlp_extractor.policy_net) + [head]
         activation, squash = type(policy.activation_fn()).__name__, False
+        if isinstance(policy, MirrorPolicy):
+            mirror = (policy.maps.obs_matrix(), policy.maps.act_matrix())
     elif hasattr(policy, "actor"):  # SAC / TD3-style actor
         actor = policy.actor
         if getattr(actor, "use_sde", False):
@@ -187,7 +224,7 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
     space = model.action_space
     spec = ActorSpec(layers=arrays(layers), activation=activation, squash=squash,
                      action_low=np.asarray(space.low, np.float32),
-                     action_high=np.asarray(space.high, np.float32))
+                     action_high=np.asarray(space.high, np.float32), mirror=mirror)
     if vecnorm is not None and getattr(vecnorm, "norm_obs", True):
         spec.obs_mean = np.asarray(vecnorm.obs_rms.mean, np.float64)
         spec.obs_var = np.asarray(vecnorm.obs_rms.var, np.float64)

@@ -13,7 +13,13 @@ deployment) with one env per episode, so episode ``k`` of every policy starts fr
   step, so the step-by-step error measures the gait's rhythm as much as its tracking);
 - each positive reward term's share of its maximum (the term's sum over the steps divided by
   its weight times the steps);
-- a fall (terminated, not by a physics fault) and the electrical energy per metre travelled.
+- a fall (terminated, not by a physics fault) and the electrical energy per metre travelled;
+- for LiftLeg, the share of the steps in which the lifted foot's contact sensor reads no
+  contact (the thesis's two-leg stance).
+
+``--set KEY=VALUE`` evaluates every policy under a changed config (the robustness checks:
+``sim_backend=rapier``, ``randomization_enabled=true`` for domain randomisation with pushes,
+``robot_mass_preset=simple``); see :func:`overridden_config`.
 """
 
 from __future__ import annotations
@@ -65,6 +71,13 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         key = f"reward_{term}"
         if key in ep.infos and weights.get(term, 0.0) > 0 and len(ep):
             shares[term] = float(ep.infos[key][1:].astype(np.float64).sum() / (weights[term] * len(ep)))
+    lifted: dict[str, Any] = {}
+    if "lift_leg_one_hot" in layout and len(ep):
+        off, size = layout["lift_leg_one_hot"]
+        leg = int(np.argmax(ep.observations[0, off:off + size]))
+        contact_off, _ = layout["foot_contact"]
+        in_air = ep.observations[1:, contact_off + leg] < 0.5
+        lifted = {"lifted_leg": leg, "lifted_foot_fraction": float(in_air.mean())}
     x, y = ep.infos["base_x"], ep.infos["base_y"]
     distance = float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
     energy = float(np.clip(ep.infos["electrical_power"][1:], 0, None).sum() * dt)
@@ -87,6 +100,7 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         "distance_m": distance,
         "energy_j": energy,
         "energy_per_metre_j_per_m": energy / distance if distance > 1e-3 else float("inf"),
+        **lifted,
     }
 
 
@@ -104,6 +118,7 @@ def run_episodes(policy: str, config_toml: str, episodes: int, seed: int,
     keys = [k for k in reset_info if not k.startswith("_")]
     first_obs = obs.copy()
     rows: list[list[dict[str, Any]]] = [[] for _ in range(episodes)]
+    observations: list[list[np.ndarray]] = [[first_obs[k]] for k in range(episodes)]
     active = np.ones(episodes, bool)
     while active.any():
         action = act(obs)
@@ -112,6 +127,8 @@ def run_episodes(policy: str, config_toml: str, episodes: int, seed: int,
             rows[i].append({"action": action[i], "reward": reward[i],
                             "terminated": bool(terminated[i]), "truncated": bool(truncated[i]),
                             **{key: info[key][i] for key in keys}})
+            # (Next-step autoreset: an ending step still returns the episode's last obs.)
+            observations[i].append(obs[i].copy())
             if terminated[i] or truncated[i]:
                 active[i] = False
     out = []
@@ -120,7 +137,7 @@ def run_episodes(policy: str, config_toml: str, episodes: int, seed: int,
         infos = {key: np.concatenate([[reset_info[key][k]], [x[key] for x in r]]) for key in keys}
         out.append(Episode(
             episode_id=k, env_index=k, seed=seed + k,
-            observations=first_obs[k][None, :], actions=np.stack([x["action"] for x in r]),
+            observations=np.stack(observations[k]), actions=np.stack([x["action"] for x in r]),
             rewards=np.array([x["reward"] for x in r], np.float32),
             terminations=np.array([x["terminated"] for x in r]),
             truncations=np.array([x["truncated"] for x in r]), infos=infos))
@@ -135,7 +152,7 @@ def policy_report(policy: str, config_toml: str, episodes: int, seed: int,
     config = tomllib.loads(config_toml)
     rows = [episode_report(e, config) for e in run_episodes(policy, config_toml, episodes, seed, threads)]
     numeric = [k for k, v in rows[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    mean: dict[str, Any] = {k: float(np.mean([r[k] for r in rows])) for k in numeric if k != "seed"}
+    mean: dict[str, Any] = {k: float(np.mean([r[k] for r in rows])) for k in numeric if k not in ("seed", "lifted_leg")}
     mean["falls"] = sum(r["fell"] for r in rows)
     # Energy per metre over all the episodes (one that barely moves does not dominate).
     metres = sum(r["distance_m"] for r in rows)
@@ -156,7 +173,7 @@ def baselines(run_or_policy: str, config_toml: str, episodes: int, seed: int,
 def format_table(reports: list[dict[str, Any]]) -> str:
     """The baseline table, one line per policy (means over its episodes)."""
     head = (f"{'policy':<28} {'return':>8} {'falls':>5} {'v err':>6} {'v err 1s':>8} "
-            f"{'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7}")
+            f"{'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7} {'lifted':>6}")
     lines = [head]
     for r in reports:
         m = r["mean"]
@@ -169,5 +186,6 @@ def format_table(reports: list[dict[str, Any]]) -> str:
             f"{m['yaw_rate_rms_error_rad_per_s']:>6.3f} {m['yaw_rate_rms_error_window_rad_per_s']:>8.3f} "
             f"{share.get('lin_vel_tracking', float('nan')):>9.2f} "
             f"{share.get('yaw_rate_tracking', float('nan')):>9.2f} "
-            f"{m['energy_per_metre_j_per_m']:>7.1f}")
+            f"{m['energy_per_metre_j_per_m']:>7.1f} "
+            f"{m.get('lifted_foot_fraction', float('nan')):>6.2f}")
     return "\n".join(lines)

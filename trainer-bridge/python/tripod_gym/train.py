@@ -27,10 +27,12 @@ from typing import Any
 import numpy as np
 
 from . import ENV_IDS
-from .config import build_config
+from .config import build_config, parse_set
 from .errors import ConfigError
 
 ALGOS = ("ppo", "sac")
+#: The hyperparameter files' name for :class:`tripod_gym.symmetry.MirrorPolicy` (PPO).
+MIRROR_POLICY = "MirrorMlpPolicy"
 TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
 
 
@@ -52,16 +54,6 @@ def _eval_kwargs(text: Any) -> Any:
     import torch.nn as nn
 
     return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
-
-
-def _parse_value(text: str) -> Any:
-    """A --set value as TOML would read it (1e-3, true, [0.1, 0.2], "walk"), else the text."""
-    import tomllib
-
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
 
 
 def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -132,12 +124,7 @@ def train(args: argparse.Namespace) -> Path:
 
     # The config is checked before the run folder exists: a bad --set or --config leaves
     # nothing behind.
-    bad = [kv for kv in args.set or [] if "=" not in kv or not kv.split("=", 1)[0].strip()]
-    if bad:
-        raise ConfigError(f"--set {bad[0]!r}: expected KEY=VALUE, e.g. --set task_max_episode_steps=500",
-                          field="--set")
-    overrides = dict(kv.split("=", 1) for kv in args.set or [])
-    parsed = {**env_kwargs, **{k.strip(): _parse_value(v) for k, v in overrides.items()}}
+    parsed = {**env_kwargs, **parse_set(args.set)}
     config_toml = build_config(args.task, args.config, **parsed)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run = Path(args.out) / f"{args.task}-{args.algo}-{stamp}" if args.run_dir is None else Path(args.run_dir)
@@ -164,7 +151,17 @@ def train(args: argparse.Namespace) -> Path:
     eval_env.seed(args.seed + 10_000)
 
     cls = {"ppo": PPO, "sac": SAC}[args.algo]
-    model = cls(policy, train_env, seed=args.seed, device="cpu", verbose=0,
+    policy_class: Any = policy
+    extra_callbacks = []
+    if policy == MIRROR_POLICY:
+        from .symmetry import MirrorObsStats, MirrorPolicy, mirror_maps
+
+        if args.algo != "ppo":
+            raise ConfigError(f"policy {MIRROR_POLICY}: PPO only (the algo is {args.algo})", field="policy")
+        policy_class = MirrorPolicy
+        hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "mirror_task": args.task}
+        extra_callbacks.append(MirrorObsStats(mirror_maps(args.task, config_toml)))
+    model = cls(policy_class, train_env, seed=args.seed, device="cpu", verbose=0,
                 tensorboard_log=str(run / "tensorboard"), **hp)
     eval_every = max(1, args.eval_every // n_envs)
     callbacks = [
@@ -173,6 +170,7 @@ def train(args: argparse.Namespace) -> Path:
         CheckpointCallback(save_freq=max(1, args.checkpoint_every // n_envs),
                            save_path=str(run / "checkpoints"), name_prefix="model",
                            save_vecnormalize=True),
+        *extra_callbacks,
     ]
     print(f"training {args.algo.upper()} on {env_id}: {budget:,} steps, {n_envs} envs -> {run}",
           flush=True)

@@ -21,17 +21,22 @@ tripod_gym/Stand-v0:
 
 tripod_gym/Walk-v0:
   n_envs: 16
-  n_timesteps: !!float 1e6
-  policy: 'MlpPolicy'
+  n_timesteps: !!float 1.5e6
+  # Mirror-symmetric by construction (tripod_gym.symmetry.MirrorPolicy; tripod_gym's train
+  # resolves the name): a plain MLP learned to turn one way only.
+  policy: 'MirrorMlpPolicy'
   # Trained as deployed: the robot runtime holds the servos' goals to 4x their no-load speed
   # (4 rad/s; tripod-driver's TARGET_RATE_PER_NO_LOAD_SPEED), and a goal reaches the servos
   # about 4 ms after the observation it answers (the bus work of a cycle, README "Deploy"),
-  # i.e. 2 physics steps of latency.
-  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2)"
+  # i.e. 2 physics steps of latency. Domain randomisation on (masses, friction, restitution,
+  # motor strength, latency 0-3 physics steps, sensor noise, pushes every ~4 s):
+  # [randomization]. (Ending episodes on the runtime's tracking-error stop,
+  # task_max_tracking_error_rad=0.6, was measured worse: 5 of 16 episodes stopped.)
+  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024
-  n_epochs: 10
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
@@ -43,7 +48,8 @@ tripod_gym/Walk-v0:
 tripod_gym/LiftLeg-v0:
   n_envs: 16
   n_timesteps: !!float 1e6
-  policy: 'MlpPolicy'
+  # Mirror-symmetric (lifting leg b mirrors lifting leg c), as Walk.
+  policy: 'MirrorMlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024

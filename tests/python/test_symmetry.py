@@ -1,0 +1,81 @@
+"""The tripod's mirror symmetry (tripod_gym.symmetry): the simulation is mirror-symmetric
+under the maps to rounding, so a mirror-equivariant policy loses nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tripod_gym  # noqa: F401  (registers the envs)
+from tripod_gym import ConfigError, TripodEnv, build_config
+from tripod_gym.symmetry import mirror_maps, symmetrise_stats
+
+#: Every noise source off, so that one seed gives a mirror-symmetric start.
+QUIET = dict(task_reset_joint_noise_rad=0.0, sensors_encoder_resolution_rad=0.0,
+             sensors_joint_pos_noise_std_rad=0.0, sensors_joint_vel_noise_std_rad_per_s=0.0,
+             sensors_imu_gravity_noise_std=0.0, sensors_imu_angvel_noise_std_rad_per_s=0.0,
+             sensors_leg_load_noise_std_n=0.0)
+
+
+def _pair(task: str) -> tuple[TripodEnv, TripodEnv]:
+    if task == "walk":
+        c, m = [0.12, 0.03, 0.2], [0.12, -0.03, -0.2]
+        fixed = lambda v: dict(task_command_forward_m_per_s=[v[0]] * 2,  # noqa: E731
+                               task_command_lateral_m_per_s=[v[1]] * 2,
+                               task_command_yaw_rate_rad_per_s=[v[2]] * 2)
+        return (TripodEnv(config=build_config("walk", **QUIET, **fixed(c))),
+                TripodEnv(config=build_config("walk", **QUIET, **fixed(m))))
+    # LiftLeg: lifting leg b mirrors to lifting leg c.
+    return (TripodEnv(config=build_config(task, **QUIET, task_lift_leg=1)),
+            TripodEnv(config=build_config(task, **QUIET, task_lift_leg=2)))
+
+
+@pytest.mark.parametrize("task", ["walk", "lift-leg"])
+def test_mirrored_actions_give_mirrored_observations(task: str) -> None:
+    maps = mirror_maps(task)
+    env, mirror = _pair(task)
+    obs, _ = env.reset(seed=4)
+    obs_m, _ = mirror.reset(seed=4)
+    # To rounding: the stance solve's rounding is not itself mirror-symmetric (a leg-a hip
+    # yaw of 1e-20 rad on both sides).
+    close = lambda a, b: np.abs(a - b).max() <= 1e-5 * max(1.0, np.abs(b).max())  # noqa: E731
+    assert close(maps.mirror_obs(obs), obs_m)
+    worst = 0.0
+    rng = np.random.default_rng(1)
+    moved = 0.0
+    for _ in range(150):
+        action = np.clip(rng.normal(0, 0.4, 9), -1, 1).astype(np.float32)
+        obs, reward, term, trunc, info = env.step(action)
+        obs_m, reward_m, term_m, trunc_m, info_m = mirror.step(maps.mirror_action(action))
+        worst = max(worst, float(np.abs(maps.mirror_obs(obs) - obs_m).max()))
+        assert close(maps.mirror_obs(obs), obs_m), worst
+        assert abs(reward - reward_m) <= 1e-5 and (term, trunc) == (term_m, trunc_m)
+        assert abs(info["base_y"] + info_m["base_y"]) <= 1e-7
+        assert abs(info["yaw_rate"] + info_m["yaw_rate"]) <= 1e-5
+        moved = max(moved, abs(info["base_y"]))
+        if term:
+            break
+    # The maps are not the identity on what happened (a sign error would show).
+    assert moved > 1e-4 and np.abs(maps.mirror_obs(obs) - obs).max() > 1e-2
+    print(f"{task}: largest mirror mismatch {worst:.2e}")
+
+
+def test_the_maps_are_involutions_and_know_every_block() -> None:
+    for task in tripod_gym.config.TASKS:
+        maps = mirror_maps(task)
+        x = np.arange(maps.obs_index.size, dtype=np.float64) + 1.0
+        assert np.array_equal(maps.mirror_obs(maps.mirror_obs(x)), x)
+        m = maps.obs_matrix()
+        assert np.array_equal(m @ m, np.eye(x.size)) and np.array_equal(m @ x, maps.mirror_obs(x))
+        a = np.arange(9.0) + 1.0
+        assert np.array_equal(maps.mirror_action(maps.mirror_action(a)), a)
+    # Symmetrised statistics commute with the mirror.
+    maps = mirror_maps("walk")
+    rng = np.random.default_rng(0)
+    mean, var = rng.normal(size=maps.obs_index.size), rng.uniform(0.5, 2, maps.obs_index.size)
+    symmetrise_stats(maps, mean, var)
+    x = rng.normal(size=(5, mean.size))
+    norm = lambda o: (o - mean) / np.sqrt(var)  # noqa: E731
+    assert np.allclose(norm(maps.mirror_obs(x)), maps.mirror_obs(norm(x)), atol=1e-12)
+    with pytest.raises(ConfigError, match="nominal hip yaw"):
+        mirror_maps("walk", build_config("walk", robot_nominal_pose_rad=[0.1, 0.5, 1.0]))
