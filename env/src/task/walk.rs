@@ -3,7 +3,7 @@
 //! Command `c = (c_x, c_y, c_yaw)`: forward and lateral velocity in the heading frame (m/s)
 //! and yaw rate (rad/s), each uniform in its configured range; it is the observation's
 //! `command` block. Reward: `alive`, `lin_vel_tracking`, `yaw_rate_tracking`, `upright`,
-//! `height`, `ctrl`, `action_rate`, `energy` (formulas in [`super`]).
+//! `height`, `air_time`, `ctrl`, `action_rate`, `energy` (formulas in [`super`]).
 //!
 //! What tracking means: the tripod walks statically, one foot in the air at a time, and its
 //! body surges and turns within each step while the swing leg moves. Its instantaneous
