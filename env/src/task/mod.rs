@@ -281,8 +281,8 @@ pub struct TaskConfig {
     /// Termination: a joint in position mode whose target is further than this from its
     /// measured angle for more than `max_tracking_error_steps` consecutive control steps
     /// ends the episode, as the robot runtime's safety stop does (a joint blocked or
-    /// pressing; tripod-driver's `SafetyConfig`: 0.6 rad, 10 cycles); 0 turns it off, rad
-    /// (default: 0).
+    /// pressing; tripod-driver's `SafetyConfig` stops at 0.6 rad held 25 cycles); 0 turns it
+    /// off, rad (default: 0).
     pub max_tracking_error_rad: f64,
     /// Termination: see `max_tracking_error_rad`, control steps (default: 10).
     pub max_tracking_error_steps: usize,

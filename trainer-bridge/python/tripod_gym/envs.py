@@ -132,7 +132,8 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     - Termination: platform tilt above ``task.max_tilt_rad`` (default 0.7 rad), platform or
       leg-link ground contact, a joint held more than ``task.max_tracking_error_rad`` off its
       target for more than ``task.max_tracking_error_steps`` control steps (the robot
-      runtime's safety stop; default off, Walk's hyperparameters train with 0.6 rad and 10),
+      runtime's safety stop; default off: training Walk with 0.6 rad and 10 steps was
+      measured worse, 5 of 16 episodes stopped),
       or a physics fault (``info["physics_fault"]`` is True; the
       world is rebuilt at the next reset, the process and other envs are unaffected).
     - Truncation: ``task.max_episode_steps`` control steps (default 1000 = 20 s at 50 Hz);

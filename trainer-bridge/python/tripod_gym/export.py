@@ -205,11 +205,12 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
             raise ExportError(f"features extractor {type(policy.pi_features_extractor).__name__}: only Flatten")
         from .symmetry import MirrorPolicy
 
-        head: Any = policy.action_net.linear if isinstance(policy, MirrorPolicy) else policy.action_net
+        head: Any = policy.action_net
+        if isinstance(policy, MirrorPolicy):
+            head = policy.action_net.linear
+            mirror = (policy.maps.obs_matrix(), policy.maps.act_matrix())
         layers = linears(policy.mlp_extractor.policy_net) + [head]
         activation, squash = type(policy.activation_fn()).__name__, False
-        if isinstance(policy, MirrorPolicy):
-            mirror = (policy.maps.obs_matrix(), policy.maps.act_matrix())
     elif hasattr(policy, "actor"):  # SAC / TD3-style actor
         actor = policy.actor
         if getattr(actor, "use_sde", False):

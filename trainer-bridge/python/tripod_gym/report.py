@@ -19,7 +19,7 @@ deployment) with one env per episode, so episode ``k`` of every policy starts fr
 
 ``--set KEY=VALUE`` evaluates every policy under a changed config (the robustness checks:
 ``sim_backend=rapier``, ``randomization_enabled=true`` for domain randomisation with pushes,
-``robot_mass_preset=simple``); see :func:`overridden_config`.
+``robot_mass_preset=simple``); see :func:`tripod_gym.config.override_config`.
 """
 
 from __future__ import annotations
