@@ -16,6 +16,16 @@ if [ ! -f "$stamp" ] || ! cmp -s trainer-bridge/requirements-dev.txt "$stamp"; t
     .venv/bin/python -m pip install --quiet -r trainer-bridge/requirements-dev.txt
     cp trainer-bridge/requirements-dev.txt "$stamp"
 fi
+# check_urdf (Debian's liburdfdom-tools) checks the exported URDF in the tests; installed
+# where apt can (as root), skipped by those tests elsewhere.
+if ! command -v check_urdf >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 \
+        && [ "$(id -u)" = 0 ]; then
+    echo "==> installing check_urdf (liburdfdom-tools)"
+    apt-get install -y -qq --no-install-recommends liburdfdom-tools >/dev/null 2>&1 \
+        || { apt-get update -qq >/dev/null 2>&1 \
+             && apt-get install -y -qq --no-install-recommends liburdfdom-tools >/dev/null 2>&1; } \
+        || echo "    (could not install liburdfdom-tools; the check_urdf test will skip)"
+fi
 # TRIPOD_PROFILE: the cargo profile (default release; scripts/test.sh uses ci).
 profile="${TRIPOD_PROFILE:-release}"
 echo "==> building the native module (maturin, $profile)"

@@ -7,6 +7,7 @@
 //! ```text
 //! tripod rollout --task walk --policy random|zero|shift-and-lift|kick-and-swing|FILE.onnx|RUN --envs 64 --episodes 1000 --out DIR
 //! tripod info FILE_OR_DIR
+//! tripod export-model --format urdf|mjcf --out DIR [--config FILE | --policy FILE|RUN] [--mass-preset P]
 //! tripod replay FILE_OR_DIR --episode K [--out REPLAY.mcap]
 //! tripod recover KILLED.mcap --out RECOVERED.mcap
 //! tripod hil [--robot robot.toml] [--policy FILE|RUN] [--fault KIND[:ARG]@SECS]
@@ -24,7 +25,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use tripod_env::{AutoresetMode, EnvConfig, Seeds, TaskKind, VecEnv, NUM_JOINTS};
+use tripod_env::model_export::{write_model, ModelFormat};
+use tripod_env::{AutoresetMode, EnvConfig, MassPreset, Seeds, TaskKind, VecEnv, NUM_JOINTS};
 use tripod_policies::{LoadedSpec, PolicySpec};
 
 pub mod robot;
@@ -101,6 +103,26 @@ enum Command {
         /// No progress bar.
         #[arg(long, visible_alias = "no-progress")]
         quiet: bool,
+    },
+    /// Write the configured robot as URDF or MJCF (with scene.xml) for Pinocchio, MuJoCo,
+    /// rviz or Isaac, with a README saying how it was generated.
+    ExportModel {
+        /// Model format.
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+            ModelFormat::ALL.map(ModelFormat::name)))]
+        format: String,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// Env config (TOML; default: a policy's own, else the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A policy file or run folder whose env config to export.
+        #[arg(long)]
+        policy: Option<String>,
+        /// Mass distribution (overrides the config's): full, semi-simple or simple.
+        #[arg(long)]
+        mass_preset: Option<String>,
     },
     /// Summarise a recording: channels, message counts, episodes.
     Info {
@@ -297,6 +319,30 @@ fn run(cli: Cli) -> Result<i32> {
                 compression,
                 quiet,
             })
+        }
+        Command::ExportModel {
+            format,
+            out,
+            config,
+            policy,
+            mass_preset,
+        } => {
+            let given = config.map(EnvConfig::from_toml_file).transpose()?;
+            let mut cfg = match policy {
+                Some(p) => LoadedSpec::load(p.parse::<PolicySpec>().context("--policy")?)?
+                    .env_config(given),
+                None => given.unwrap_or_default(),
+            };
+            if let Some(p) = mass_preset {
+                let preset: MassPreset = serde_json::from_value(serde_json::Value::String(p))
+                    .context("--mass-preset: one of full, semi-simple, simple")?;
+                cfg.robot.apply_mass_preset(preset);
+            }
+            let format = ModelFormat::from_name(&format)?;
+            for path in write_model(&cfg, format, &out)? {
+                println!("{}", path.display());
+            }
+            Ok(0)
         }
         Command::Info { path } => {
             let rec = read_recording(&path)?;

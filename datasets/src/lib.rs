@@ -35,6 +35,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 pub mod error;
+pub mod live;
 pub mod reader;
 pub mod recorder;
 pub mod recover;

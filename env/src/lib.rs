@@ -18,6 +18,7 @@
 //! - [`action`]: the one map from actions to motor commands (env, gaits and robot use it);
 //! - [`analysis`]: analytic models used as oracles (and the scripted gaits' inverse
 //!   kinematics and kick planning, in `tripod-policies`);
+//! - [`model_export`]: the configured robot as URDF or MJCF (Pinocchio, MuJoCo, rviz);
 //! - [`validate`]: config-validation helpers that name the field.
 //!
 //! ```
@@ -35,6 +36,7 @@ pub mod analysis;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod model_export;
 pub mod motor;
 pub mod observation;
 pub mod physics;

@@ -54,7 +54,8 @@ def test_base_install_runs_the_base_verbs(clean: Path, tmp_path: Path) -> None:
                   "--max-episode-steps", "20", "--out", str(tmp_path / "learned")],
                  ["sim2sim", "--policy", "shift-and-lift", "--episodes", "1", "--max-steps", "20"],
                  ["replay", str(tmp_path / "learned" / "rollout-00000.mcap"), "--episode", "0"],
-                 ["bench", "--envs", "1", "--seconds", "0.01", "--repeats", "1"]):
+                 ["bench", "--envs", "1", "--seconds", "0.01", "--repeats", "1"],
+                 ["export-model", "--format", "mjcf", "--out", str(tmp_path / "model")]):
         r = _run(clean, *args, cwd=tmp_path)
         assert r.returncode == 0, (args, r.stdout[-2000:], r.stderr[-2000:])
         assert "Traceback" not in r.stderr
@@ -77,3 +78,14 @@ def test_base_install_reads_recordings(clean: Path, tmp_path: Path) -> None:
             f"print(len(list(load_episodes({str(tmp_path / 'd')!r}))))")
     r = subprocess.run([str(clean), "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and int(r.stdout) >= 2, r.stderr
+
+
+def test_rendering_without_its_extra_names_it(clean: Path, tmp_path: Path) -> None:
+    # An env asked for frames builds without MuJoCo (SB3's make_vec_env asks every env for
+    # rgb_array); the first render() says which extra draws them.
+    code = ("import tripod_gym\n"
+            "env = tripod_gym.TripodEnv(render_mode='rgb_array'); env.reset(seed=0)\n"
+            "try:\n    env.render()\nexcept ModuleNotFoundError as e:\n    print(e)\n")
+    r = subprocess.run([str(clean), "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "pip install 'tripod-gym[render]'" in r.stdout

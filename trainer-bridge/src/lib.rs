@@ -12,6 +12,7 @@ pub mod config;
 pub mod datasets;
 pub mod error;
 pub mod gait;
+pub mod model_export;
 pub mod physics;
 pub mod policies;
 pub mod vec_env;
@@ -23,6 +24,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     config::register(m)?;
     analysis::register(m)?;
     physics::register(m)?;
+    model_export::register(m)?;
     datasets::register(m)?;
     policies::register(m)?;
     m.add_class::<vec_env::NativeVecEnv>()?;

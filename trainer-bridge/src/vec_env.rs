@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 use tripod_env::vec_env::VecBuffers;
 use tripod_env::{AutoresetMode, Seeds, VecEnv, INFO_FIELDS, NUM_JOINTS};
 
+use tripod_datasets::live::LiveView;
 use tripod_datasets::Recorder;
 
 use crate::config::parse;
@@ -54,6 +55,8 @@ struct Inner {
     vec: VecEnv,
     /// Where resets and steps are recorded, between `start_recording` and `stop_recording`.
     recorder: Option<Recorder>,
+    /// The live view's server, between `start_live_view` and `stop_live_view`.
+    live: Option<LiveView>,
     /// Process that built the worker pool: a forked child has no workers and rebuilds it.
     pool_pid: u32,
 }
@@ -165,6 +168,7 @@ impl NativeVecEnv {
                 inner: Mutex::new(Inner {
                     vec,
                     recorder: None,
+                    live: None,
                     pool_pid: std::process::id(),
                 }),
                 config_toml,
@@ -226,6 +230,9 @@ impl NativeVecEnv {
                 if let Some(r) = inner.recorder.as_mut() {
                     r.record_reset(&inner.vec, mask.as_deref(), s)?;
                 }
+                if let Some(live) = inner.live.as_mut() {
+                    live.publish(&inner.vec)?;
+                }
                 let b = inner.vec.buffers();
                 Ok((b.observations.clone(), b.info.clone()))
             })?;
@@ -264,6 +271,9 @@ impl NativeVecEnv {
                 inner.vec.step(flat)?;
                 if let Some(r) = inner.recorder.as_mut() {
                     r.record_step(&inner.vec, flat)?;
+                }
+                if let Some(live) = inner.live.as_mut() {
+                    live.publish(&inner.vec)?;
                 }
                 Ok(inner.vec.buffers().clone())
             })?;
@@ -375,6 +385,52 @@ impl NativeVecEnv {
             self.with_inner(py, |inner| {
                 recording_summary(inner.recorder.take().map(Recorder::finish))
             })
+        })
+    }
+
+    /// Starts the live view: a Foxglove WebSocket server on `host:port` (0: any free port)
+    /// streaming envs `envs` after every reset and step. Returns the port.
+    #[pyo3(signature = (host="127.0.0.1".to_string(), port=tripod_datasets::live::DEFAULT_PORT, envs=vec![0]))]
+    fn start_live_view(
+        &self,
+        py: Python<'_>,
+        host: String,
+        port: u16,
+        envs: Vec<usize>,
+    ) -> PyResult<u16> {
+        guard(py, || {
+            self.with_inner(py, |inner| {
+                if let Some(&i) = envs.iter().find(|&&i| i >= inner.vec.num_envs()) {
+                    return Err(tripod_datasets::Error::Invalid {
+                        name: "live view env",
+                        value: i.to_string(),
+                        reason: format!("the batch has {} envs", inner.vec.num_envs()),
+                    });
+                }
+                inner.live = None; // a running one stops first, freeing its port
+                let mut live = LiveView::start(&host, port, envs)?;
+                live.publish(&inner.vec)?;
+                let port = live.port();
+                inner.live = Some(live);
+                Ok(port)
+            })
+        })
+    }
+
+    /// Stops the live view (nothing if none runs).
+    fn stop_live_view(&self, py: Python<'_>) -> PyResult<()> {
+        guard(py, || {
+            self.with_inner(py, |inner| {
+                inner.live = None;
+                Ok(())
+            })
+        })
+    }
+
+    /// `(port, clients connected)` of the running live view, or None.
+    fn live_view(&self, py: Python<'_>) -> PyResult<Option<(u16, usize)>> {
+        self.with_inner(py, |inner| {
+            Ok(inner.live.as_ref().map(|l| (l.port(), l.client_count())))
         })
     }
 

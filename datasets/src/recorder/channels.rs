@@ -201,39 +201,7 @@ impl Recorder {
             return Ok(()); // a physics fault left no state to draw
         };
         let i = self.heavy[h].env;
-        let ts = Some(timestamp(t));
-        // Every env simulates its own world around the same origin; side by side in the
-        // shared `world` frame, the heavy envs stand in a row instead of on top of each other.
-        let origin = FrameTransform {
-            timestamp: ts,
-            parent_frame_id: "world".into(),
-            child_frame_id: frame_name(i, "world"),
-            translation: Some(Vector3 {
-                x: 0.0,
-                y: h as f64 * HEAVY_ENV_SPACING_M,
-                z: 0.0,
-            }),
-            rotation: Some(Quaternion {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                w: 1.0,
-            }),
-        };
-        let links = state
-            .world_from_links
-            .iter()
-            .zip(LINK_NAMES)
-            .map(|(pose, name)| FrameTransform {
-                timestamp: ts,
-                parent_frame_id: frame_name(i, "world"),
-                child_frame_id: frame_name(i, name),
-                translation: Some(vec3(pose)),
-                rotation: Some(quat(pose)),
-            });
-        let transforms = FrameTransforms {
-            transforms: std::iter::once(origin).chain(links).collect(),
-        };
+        let transforms = transforms_of(state, i, h as f64 * HEAVY_ENV_SPACING_M, t);
         // Time in the episode from its step count (a running sum of dt drifts: 19.9619...).
         let time_secs = self.lengths[i] as f64 * self.control_dt_secs;
         let effort = env.joint_effort_nm();

@@ -41,8 +41,50 @@ pub(super) fn pose_at(x: f64) -> Pose {
     }
 }
 
+/// Env `i`'s link frames at `t`: `env{i}/world` placed `offset_y_m` along the shared
+/// `world`'s y (every env simulates its own world around the same origin; side by side the
+/// drawn envs stand in a row instead of on top of each other), and each link in it.
+pub(crate) fn transforms_of(
+    state: &RobotState,
+    i: usize,
+    offset_y_m: f64,
+    t: u64,
+) -> FrameTransforms {
+    let ts = Some(timestamp(t));
+    let origin = FrameTransform {
+        timestamp: ts,
+        parent_frame_id: "world".into(),
+        child_frame_id: frame_name(i, "world"),
+        translation: Some(Vector3 {
+            x: 0.0,
+            y: offset_y_m,
+            z: 0.0,
+        }),
+        rotation: Some(Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }),
+    };
+    let links = state
+        .world_from_links
+        .iter()
+        .zip(LINK_NAMES)
+        .map(|(pose, name)| FrameTransform {
+            timestamp: ts,
+            parent_frame_id: frame_name(i, "world"),
+            child_frame_id: frame_name(i, name),
+            translation: Some(vec3(pose)),
+            rotation: Some(quat(pose)),
+        });
+    FrameTransforms {
+        transforms: std::iter::once(origin).chain(links).collect(),
+    }
+}
+
 /// The robot's collision shapes as scene entities locked to the link frames.
-pub(super) fn scene_of(env: &TripodEnv, i: usize, t: u64) -> SceneUpdate {
+pub(crate) fn scene_of(env: &TripodEnv, i: usize, t: u64) -> SceneUpdate {
     let r = &env.episode_params().config.robot;
     let color = |r, g, b| Some(Color { r, g, b, a: 1.0 });
     let w = r.link_width_m;

@@ -15,6 +15,7 @@ use foxglove::messages::{
 use nalgebra::Isometry3;
 use prost::Message;
 use tripod_env::env::INFO_DIM;
+use tripod_env::physics::RobotState;
 use tripod_env::robot::{LINK_NAMES, NUM_LEGS};
 use tripod_env::vec_env::VecBuffers;
 use tripod_env::{
@@ -27,7 +28,7 @@ use crate::schema::{self, bools_to_bytes, to_bytes, EpisodeEnd, EpisodeStart, Ve
 use crate::writer::{ChannelId, RolloutWriter, SchemaDef, WriteStats, WriteSummary};
 
 mod channels;
-mod convert;
+pub(crate) mod convert;
 mod episodes;
 mod single;
 

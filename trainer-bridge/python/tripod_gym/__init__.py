@@ -9,7 +9,16 @@ deterministic gymnasium and stable-baselines3 environments, simulated in Rust.
 
 from __future__ import annotations
 
+import os as _os
+
 import gymnasium as gym
+
+# MuJoCo (the renderer, tripod_gym.render) picks its OpenGL platform when first imported:
+# headless, that must be EGL, so say so before anything imports it. An explicit MUJOCO_GL or
+# a display wins.
+if not (_os.environ.get("MUJOCO_GL") or _os.environ.get("DISPLAY")
+        or _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ["MUJOCO_GL"] = "egl"
 
 from . import _native
 from .config import TASKS, build_config, default_config, env_id, field_names

@@ -19,6 +19,7 @@ COMMANDS = {
     "sim2sim": ("sim2sim", None, "a policy on both physics backends from the same seeds: how far they differ"),
     "rollout": ("rollout", None, "record a policy's episodes in many envs to MCAP shards (a dataset)"),
     "replay": ("replay", None, "re-simulate a recorded episode and check it bit for bit"),
+    "export-model": ("model_export", None, "the configured robot as URDF or MJCF (Pinocchio, MuJoCo, rviz)"),
 }
 
 
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"usage: python -m tripod_gym {{{','.join(COMMANDS)}}} [--help] [--debug]\n")
         for name, (_, extra, what) in COMMANDS.items():
             needs = f" [{extra}]" if extra else ""
-            print(f"  {name:<9} {what}{needs}")
+            print(f"  {name:<12} {what}{needs}")
         sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
     cmd, rest = argv[0], argv[1:]
     debug = "--debug" in rest

@@ -106,6 +106,40 @@ def bench_datasets(envs: int = 64, steps: int = 4000, repeats: int = 5,
                 "recorded_env_steps_per_sec": record_rate}
 
 
+def bench_render(sizes: list[tuple[int, int]], frames: int = 200, repeats: int = 5) -> list[dict[str, Any]]:
+    """Milliseconds per ``render()`` of a walking env (``render_mode="rgb_array"``, the
+    tracking camera) at each (width, height), with the env step timed apart: medians over
+    `repeats` runs of `frames` frames each."""
+    from .envs import TripodEnv
+
+    rows = []
+    for width, height in sizes:
+        env = TripodEnv(task="walk", render_mode="rgb_array", width=width, height=height)
+        rng = np.random.default_rng(0)
+        env.reset(seed=0)
+        env.render()  # the renderer and its GL context are built at the first frame
+        per_frame, per_step = [], []
+        for _ in range(repeats):
+            render_s = step_s = 0.0
+            for _ in range(frames):
+                t = time.perf_counter()
+                _, _, terminated, truncated, _ = env.step(
+                    (0.3 * rng.uniform(-1, 1, 9)).astype(np.float32))
+                step_s += time.perf_counter() - t
+                if terminated or truncated:
+                    env.reset()
+                t = time.perf_counter()
+                env.render()
+                render_s += time.perf_counter() - t
+            per_frame.append(1e3 * render_s / frames)
+            per_step.append(1e3 * step_s / frames)
+        env.close()
+        rows.append({"width": width, "height": height,
+                     "render_ms": statistics.median(per_frame),
+                     "step_ms": statistics.median(per_step)})
+    return rows
+
+
 def _format_row(r: dict[str, Any]) -> str:
     def ratio(k: str) -> str:
         v = r[k]
@@ -125,7 +159,16 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-sync", action="store_true", help="skip the SyncVectorEnv reference")
     p.add_argument("--datasets", action="store_true",
                    help="instead: recording speed and load_episodes transitions/s")
+    p.add_argument("--render", action="store_true",
+                   help="instead: milliseconds per rgb_array frame at 160x120, 320x240 and "
+                        "640x480 (needs tripod-gym[render])")
     a = p.parse_args(argv)
+    if a.render:
+        print(f"render() of a walking env, tracking camera, median of {a.repeats} x 200 frames")
+        for r in bench_render([(160, 120), (320, 240), (640, 480)], repeats=a.repeats):
+            print(f"{r['width']:>4}x{r['height']:<4} {r['render_ms']:6.2f} ms per frame "
+                  f"(env step {r['step_ms']:.3f} ms)", flush=True)
+        return
     if a.datasets:
         r = bench_datasets(repeats=a.repeats, threads=a.threads)
         print(f"recorded {r['transitions']:,} transitions ({r['file_mb']:.1f} MB) at "

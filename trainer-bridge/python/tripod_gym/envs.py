@@ -14,6 +14,7 @@ from . import _native
 from .config import Seeding, build_config, check_seed, check_task_of
 from .datasets import Recordable
 from .errors import ActionDtypeError, ActionShapeError, ConfigError, step_native
+from .render import RENDER_MODES, RenderSettings, View
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
 
@@ -50,10 +51,15 @@ def single_spaces(
     return observation, action
 
 
+def control_dt(config: dict[str, Any]) -> float:
+    """The control period of a (parsed) config, s."""
+    sim = config["sim"]
+    return float(sim["physics_dt_secs"] * sim["control_decimation"])
+
+
 def control_fps(config: dict[str, Any]) -> int:
     """Control steps per second of a (parsed) config: the ``render_fps`` of every API."""
-    sim = config["sim"]
-    return round(1.0 / (sim["physics_dt_secs"] * sim["control_decimation"]))
+    return round(1.0 / control_dt(config))
 
 
 def _markdown_observation_table(task: str) -> str:
@@ -155,7 +161,16 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       sections as dicts (``task={{...}}``); see :mod:`tripod_gym.config` and the field docs
       in ``tripod_gym.default_config_toml()``;
     - ``action_bounds``: ``"error"`` (default) or ``"clip"``;
-    - ``render_mode``: only ``None`` (rendering comes with the visualisation work).
+    - ``render_mode`` (see :mod:`tripod_gym.render`): ``None`` (default);
+      ``"rgb_array"``: ``render()`` returns an ``(height, width, 3)`` uint8 frame drawn by
+      MuJoCo from the exported model (needs ``tripod-gym[render]``, imported at the first
+      ``render()``) at ``metadata["render_fps"]`` (the control rate), so gymnasium's
+      ``RecordVideo`` works; ``width`` (default 320) and ``height`` (240) in pixels, and
+      ``camera_name``: ``"track"`` (default; follows the platform), ``"fixed"`` (looks at
+      the origin, where episodes start) or a camera of the exported ``scene.xml``;
+      ``"human"``: the live view, the robot streamed to the Foxglove app over a WebSocket
+      on ``live_host:live_port`` (default ``127.0.0.1:8765``; port 0 takes a free one, see
+      ``live_view_port``) from the first reset, stepping no faster than real time.
 
     Seeding: ``reset(seed=s)`` restarts the env's generator (ChaCha8) from ``s``; a later
     ``reset()`` continues it. Same seed and actions give bit-identical rollouts.
@@ -174,7 +189,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       became the reduced-coordinate backend; ``sim_backend="rapier"`` gives the first one.
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
     #: Task of this class (``None``: taken from the ``task`` argument or the config).
     task_kind: ClassVar[str | None] = None
 
@@ -183,10 +198,15 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         task: str | dict[str, Any] | None = None,
         config: Any = None,
         render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera_name: str = "track",
+        live_host: str = "127.0.0.1",
+        live_port: int = 8765,
         **kwargs: Any,
     ) -> None:
-        if render_mode is not None:
-            raise ConfigError(f"render_mode {render_mode!r} is not supported (only None)")
+        self._render_settings = RenderSettings.of(render_mode, width, height, camera_name,
+                                                  live_host, live_port)
         self.render_mode = render_mode
         self._init_args = {"task": task, "config": config, **kwargs}
         if self.task_kind:
@@ -209,6 +229,8 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.metadata = {**type(self).metadata, "render_fps": control_fps(self.config)}
         self._seeding = Seeding(1)
         self._is_copy = False
+        self._view = View(self._render_settings, self._native, self.config_toml,
+                          control_dt(self.config), [0])
 
     def _info(self, terms: Any, diag: Any, fault: bool) -> dict[str, Any]:
         values = [float(v) for v in terms] + [float(v) for v in diag] + [bool(fault)]
@@ -226,13 +248,27 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._is_copy = False
         # Never seeded: draw from gymnasium's entropy-seeded generator, as gymnasium does.
         obs, diag = self._seeding.reset(self._native, [seed], np.ones(1, np.bool_), self.np_random)
+        self._view.after_reset()
         return obs[0], self._info([0.0] * len(self.reward_terms), diag[0], False)
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        """The current frame with ``render_mode="rgb_array"``; None otherwise (the live
+        view of ``"human"`` draws at every step by itself)."""
+        if self.render_mode != "rgb_array":
+            return None
+        return self._view.frames(range(1))[0]
+
+    @property
+    def live_view_port(self) -> int | None:
+        """The live view's port once it runs (``render_mode="human"``), else None."""
+        return self._view.live_port
 
     def step(
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         act = as_action(action, (NUM_JOINTS,))
         r = step_native(self._native, act.reshape(1, NUM_JOINTS), self._is_copy)
+        self._view.after_step()
         return (r.observations[0], float(r.rewards[0]), bool(r.terminated[0]), bool(r.truncated[0]),
                 self._info(r.reward_terms[0], r.info[0], bool(r.physics_fault[0])))
 
@@ -265,15 +301,17 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         try:
             self._finish_recording()
         finally:
+            self._view.close()
             super().close()
 
     # Pickling (SubprocVecEnv, deepcopy): the config travels, the episode does not (COPIES_KEEP);
     # stepping a copy before reset() says so.
     def __getstate__(self) -> dict[str, Any]:
-        return {"config_toml": self.config_toml, "init_args": self._init_args}
+        return {"config_toml": self.config_toml, "init_args": self._init_args, "render": self._render_settings}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.render_mode = None
+        self._render_settings = state["render"]
+        self.render_mode = self._render_settings.mode
         self._init_args = state["init_args"]
         self._np_random = None
         self._np_random_seed = None

@@ -23,7 +23,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count
-from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
+from .envs import NUM_JOINTS, as_action, control_dt, control_fps, info_keys, single_spaces
+from .render import RenderSettings, View
 from .errors import ConfigError, TripodError, step_native
 
 __all__ = ["TripodVecEnv"]
@@ -39,7 +40,7 @@ class _SubEnvView:
     def __init__(self, parent: TripodVecEnv, index: int) -> None:
         self._parent = parent
         self._index = index
-        self.render_mode: str | None = None
+        self.render_mode: str | None = parent._render_settings.mode
         self.spec: Any = None
         self.observation_space = parent.observation_space
         self.action_space = parent.action_space
@@ -59,8 +60,8 @@ class _SubEnvView:
     def set_wrapper_attr(self, name: str, value: Any) -> None:
         setattr(self, name, value)
 
-    def render(self) -> None:
-        return None
+    def render(self) -> np.ndarray | None:
+        return self._parent.get_images()[self._index]
 
     def close(self) -> None:
         return None
@@ -78,7 +79,9 @@ class TripodVecEnv(Recordable, VecEnv):
     ``VecMonitor(info_keywords=...)``.
 
     ``seed(s)`` takes effect at the next ``reset`` (env i gets ``s + i``), as in SB3.
-    Keywords are those of :class:`tripod_gym.TripodEnv` plus ``num_envs`` and ``num_threads``.
+    Keywords are those of :class:`tripod_gym.TripodEnv` plus ``num_envs`` and ``num_threads``;
+    ``render_mode="rgb_array"`` (with ``width``, ``height``, ``camera_name``) makes
+    ``get_images()``, and so SB3's ``render()``, draw every env.
     """
 
     def __init__(
@@ -88,8 +91,15 @@ class TripodVecEnv(Recordable, VecEnv):
         config: Any = None,
         num_threads: int | None = None,
         full_info: bool = False,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera_name: str = "track",
         **kwargs: Any,
     ) -> None:
+        # SB3's own render("human") shows get_images() in a window: only frames here.
+        self._render_settings = RenderSettings.of(render_mode, width, height, camera_name,
+                                                  modes=("rgb_array",))
         check_count(num_envs, "num_envs")
         if num_threads is not None:
             check_count(num_threads, "num_threads")
@@ -102,12 +112,15 @@ class TripodVecEnv(Recordable, VecEnv):
         self._native = _native.NativeVecEnv(config_toml, num_envs, "same-step", num_threads)
         self.config_toml: str = self._native.config_toml
         self.config: dict[str, Any] = tomllib.loads(self.config_toml)
+        self._view = View(self._render_settings, self._native, self.config_toml,
+                          control_dt(self.config), [0])
         self.task: str = self.config["task"]["kind"]
         self.reward_terms: list[str] = list(self._native.reward_terms)
         self.full_info = full_info
         self._keys = info_keys(self.reward_terms)
         obs_space, act_space = single_spaces(self._native.observation_dim)
-        metadata: dict[str, Any] = {"render_modes": [], "render_fps": control_fps(self.config)}
+        metadata: dict[str, Any] = {"render_modes": ["rgb_array"],
+                                    "render_fps": control_fps(self.config)}
         # The base class reads `render_mode` through get_attr, so the views come first.
         self.observation_space, self.action_space, self.metadata = obs_space, act_space, metadata
         self._views = [_SubEnvView(self, i) for i in range(num_envs)]
@@ -163,10 +176,17 @@ class TripodVecEnv(Recordable, VecEnv):
         return obs, rewards, dones, infos
 
     def close(self) -> None:
-        self._finish_recording()
+        try:
+            self._finish_recording()
+        finally:
+            self._view.close()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
+        """Every env's frame with ``render_mode="rgb_array"`` (see
+        :class:`tripod_gym.TripodEnv`; ``render()`` tiles them), else Nones."""
+        if self._render_settings.mode is None:
+            return [None for _ in range(self.num_envs)]
+        return list(self._view.frames(range(self.num_envs)))
 
     # -- sub-env access ---------------------------------------------------------------------
 
@@ -197,10 +217,11 @@ class TripodVecEnv(Recordable, VecEnv):
     # -- pickling (SubprocVecEnv-style transport, deepcopy) -----------------------------------
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"init_args": self._init_args, "config_toml": self.config_toml}
+        return {"init_args": self._init_args, "config_toml": self.config_toml, "render": self._render_settings}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         a = state["init_args"]
         self._init_args = a
+        self._render_settings = state["render"]
         self._setup(state["config_toml"], int(a["num_envs"]), a["num_threads"], a["full_info"])
         self._is_copy = True

@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count, check_seed, check_task_of
-from .envs import NUM_JOINTS, as_action, control_fps, info_keys, single_spaces
+from .envs import NUM_JOINTS, as_action, control_dt, control_fps, info_keys, single_spaces
+from .render import LIVE_PORT, RENDER_MODES, RenderSettings, View
 from .errors import ConfigError, SeedError, ShapeError, TripodError, step_native
 
 __all__ = ["TripodVectorEnv"]
@@ -57,10 +58,15 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         num_threads: int | None = None,
         render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera_name: str = "track",
+        live_host: str = "127.0.0.1",
+        live_port: int = LIVE_PORT,
         **kwargs: Any,
     ) -> None:
-        if render_mode is not None:
-            raise ConfigError(f"render_mode {render_mode!r} is not supported (only None)")
+        self._render_settings = RenderSettings.of(render_mode, width, height, camera_name,
+                                                  live_host, live_port)
         if isinstance(autoreset_mode, str):
             wanted = autoreset_mode.lower().replace("-", "").replace("_", "")
             match = [m for m in AutoresetMode if m.value.lower() == wanted]
@@ -100,9 +106,12 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {
             "autoreset_mode": self.autoreset_mode,
-            "render_modes": [],
+            "render_modes": list(RENDER_MODES),
             "render_fps": control_fps(self.config),
         }
+        # The live view streams the first few envs, side by side.
+        self._view = View(self._render_settings, self._native, self.config_toml,
+                          control_dt(self.config), list(range(min(num_envs, 4))))
 
     @property
     def num_threads(self) -> int:
@@ -161,6 +170,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
                 f"seed must be an integer, a list of one per env, or None; got {type(seed).__name__}"
             )
         obs, diag = self._seeding.reset(self._native, per_env, selected)
+        self._view.after_reset()
         self._is_copy = False
         infos = self._infos(
             np.zeros((n, len(self.reward_terms)), np.float32), diag, np.zeros(n, np.bool_),
@@ -175,6 +185,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
     ]:
         acts = as_action(actions, (self.num_envs, NUM_JOINTS))
         r = step_native(self._native, acts, self._is_copy)
+        self._view.after_step()
         obs, rewards, terminated, truncated, fault = (r.observations, r.rewards, r.terminated,
                                                       r.truncated, r.physics_fault)
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
@@ -199,17 +210,29 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
             infos["_final_info"] = has_final.copy()
         return obs, rewards.astype(np.float64), terminated, truncated, infos
 
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """Every env's frame with ``render_mode="rgb_array"`` (see
+        :class:`tripod_gym.TripodEnv`); None otherwise (``"human"``'s live view streams envs
+        0-3 at every step by itself)."""
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(self._view.frames(range(self.num_envs)))
+
     def close_extras(self, **kwargs: Any) -> None:
-        self._finish_recording()
+        try:
+            self._finish_recording()
+        finally:
+            self._view.close()
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"init_args": self._init_args, "config_toml": self.config_toml}
+        return {"init_args": self._init_args, "config_toml": self.config_toml, "render": self._render_settings}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         args = state["init_args"]
         self._init_args = args
         self.autoreset_mode = args["autoreset_mode"]
-        self.render_mode = None
+        self._render_settings = state["render"]
+        self.render_mode = self._render_settings.mode
         self._setup(state["config_toml"], args["num_envs"], args["num_threads"])
         self._is_copy = True
 
