@@ -168,6 +168,9 @@ pub struct TripodEnv {
     /// Per joint, consecutive control steps with its target beyond
     /// `task.max_tracking_error_rad` of its measured angle.
     tracking_over_steps: [usize; NUM_JOINTS],
+    /// The action of an external step begun and not yet ended
+    /// ([`TripodEnv::begin_external_step`]).
+    external_action: Option<[f32; NUM_JOINTS]>,
 }
 
 /// The full state of an env's random generator (ChaCha8: key, stream, position). Captured at
@@ -230,6 +233,7 @@ impl TripodEnv {
             episode_rng: RngState::default(),
             joint_effort_nm: [0.0; NUM_JOINTS],
             tracking_over_steps: [0; NUM_JOINTS],
+            external_action: None,
         })
     }
 
@@ -606,48 +610,160 @@ impl TripodEnv {
         } else {
             let state = physics.state().clone();
             self.physics = Some(physics);
-            self.observe(&state);
-            let cfg = &self.episode.config;
-            let task = cfg.task.kind.task();
-            task.advance(
-                &cfg.task,
-                &mut self.task,
-                &state,
-                &self.readings.foot_contact,
-                dt * decimation as f64,
-            );
-            let stopped = self.tracking_stop();
-            let cfg = &self.episode.config;
-            let terminated = task.terminated(&cfg.task, &state) || stopped;
-            let truncated = !terminated && self.elapsed_steps >= cfg.task.max_episode_steps;
-            let inputs = RewardInputs {
-                cfg: &cfg.task,
-                task: &self.task,
-                state: &state,
-                action,
-                prev_action: &prev_action,
-                energy_j,
-                foot_contact: &self.readings.foot_contact,
-                terminated,
-                target_height_m: self.target_height_m,
-                foot_radius_m: cfg.robot.foot_radius_m,
-            };
-            let mut terms = RewardTerms::new();
-            task.reward(&inputs, &mut terms);
-            debug_assert_eq!(terms.names(), cfg.task.kind.reward_terms());
-            reward_terms_out.copy_from_slice(terms.values());
-            let reward = terms.total();
-            self.update_info(&state, energy_j / (dt * decimation as f64));
-            self.episode_running = !(terminated || truncated);
-            StepOutcome {
-                reward,
-                terminated,
-                truncated,
-                physics_fault: false,
-            }
+            self.score(&state, action, &prev_action, energy_j, reward_terms_out)
         };
         obs_out.copy_from_slice(&self.obs);
         outcome
+    }
+
+    /// Everything after the physics of a control step that ended in `state`: sensors and
+    /// observation, the task's running state, termination, the reward terms (into
+    /// `reward_terms_out`) and the info. `energy_j`: electrical energy drawn over the step.
+    fn score(
+        &mut self,
+        state: &RobotState,
+        action: &[f32; NUM_JOINTS],
+        prev_action: &[f32; NUM_JOINTS],
+        energy_j: f64,
+        reward_terms_out: &mut [f32],
+    ) -> StepOutcome {
+        self.observe(state);
+        let cfg = &self.episode.config;
+        let control_dt = cfg.sim.control_dt_secs();
+        let task = cfg.task.kind.task();
+        task.advance(
+            &cfg.task,
+            &mut self.task,
+            state,
+            &self.readings.foot_contact,
+            control_dt,
+        );
+        let stopped = self.tracking_stop();
+        let cfg = &self.episode.config;
+        let terminated = task.terminated(&cfg.task, state) || stopped;
+        let truncated = !terminated && self.elapsed_steps >= cfg.task.max_episode_steps;
+        let inputs = RewardInputs {
+            cfg: &cfg.task,
+            task: &self.task,
+            state,
+            action,
+            prev_action,
+            energy_j,
+            foot_contact: &self.readings.foot_contact,
+            terminated,
+            target_height_m: self.target_height_m,
+            foot_radius_m: cfg.robot.foot_radius_m,
+        };
+        let mut terms = RewardTerms::new();
+        task.reward(&inputs, &mut terms);
+        debug_assert_eq!(terms.names(), cfg.task.kind.reward_terms());
+        reward_terms_out.copy_from_slice(terms.values());
+        let reward = terms.total();
+        self.update_info(state, energy_j / control_dt);
+        self.episode_running = !(terminated || truncated);
+        StepOutcome {
+            reward,
+            terminated,
+            truncated,
+            physics_fault: false,
+        }
+    }
+
+    /// Co-simulation, first half: another engine (MuJoCo in `python -m tripod_gym sim2sim`)
+    /// simulates this control step. Checks `action` as [`TripodEnv::step`] does and returns
+    /// the joints' position targets (rate-limited as in a step), which the engine's servos
+    /// track; then simulate, and call [`TripodEnv::end_external_step`] with the resulting
+    /// state. Position mode only. This env's own backend does not move.
+    pub fn begin_external_step(&mut self, action: &[f32]) -> Result<[f64; NUM_JOINTS]> {
+        let action = checked_action(action, self.base_cfg.action_bounds, 0)?;
+        if !self.episode_running || self.physics.is_none() {
+            return Err(Error::NeedsReset { env_index: 0 });
+        }
+        if self.episode.config.motor.mode != ControlMode::Position {
+            return Err(Error::invalid(
+                "motor.mode",
+                format!("{:?}", self.episode.config.motor.mode),
+                "an external engine's servos take position targets: position mode only",
+            ));
+        }
+        let map = ActionMap::of(&self.episode.config);
+        let mut command = map.commands(&action);
+        map.limit_target_steps(&mut command, &mut self.position_targets_rad);
+        self.external_action = Some(action);
+        Ok(self.position_targets_rad)
+    }
+
+    /// Co-simulation: what this episode's motor model (strength randomisation included) does
+    /// to each joint tracking position `targets_rad` at angles `q_rad` and velocities
+    /// `qd_rad_per_s`, for an external engine to apply in one physics step; and the
+    /// electrical power drawn (W, motoring only).
+    pub fn external_motor_drive(
+        &self,
+        targets_rad: &[f64; NUM_JOINTS],
+        q_rad: &[f64; NUM_JOINTS],
+        qd_rad_per_s: &[f64; NUM_JOINTS],
+    ) -> (JointDrive, f64) {
+        let state = RobotState {
+            joint_pos_rad: *q_rad,
+            joint_vel_rad_per_s: *qd_rad_per_s,
+            ..RobotState::default()
+        };
+        self.drive(&targets_rad.map(MotorCommand::Position), &state)
+    }
+
+    /// Co-simulation, second half: scores the control step an external engine simulated,
+    /// ending in `state`, exactly as a step of this env's own backend is scored (sensors,
+    /// observation, task, termination, reward terms, info). `energy_j`: the electrical energy
+    /// the step drew (from [`TripodEnv::external_motor_drive`]'s power), or None for the
+    /// motor model's power at `state` over the control period (when the engine's servos are
+    /// not this motor model). A state that is not sane ([`RobotState::is_sane`]) ends the
+    /// episode as a physics fault.
+    pub fn end_external_step(
+        &mut self,
+        state: &RobotState,
+        energy_j: Option<f64>,
+        obs_out: &mut [f32],
+        reward_terms_out: &mut [f32],
+    ) -> Result<StepOutcome> {
+        self.check_step(obs_out, reward_terms_out)?;
+        let Some(action) = self.external_action.take() else {
+            return Err(Error::invalid(
+                "external step",
+                "end without begin",
+                "call begin_external_step with the action first",
+            ));
+        };
+        self.elapsed_steps += 1;
+        let prev_action = self.last_action;
+        self.last_action = action;
+        if !state.is_sane() {
+            reward_terms_out.fill(0.0);
+            self.episode_running = false;
+            obs_out.copy_from_slice(&self.obs);
+            return Ok(StepOutcome {
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                physics_fault: true,
+            });
+        }
+        let energy_j = energy_j.unwrap_or_else(|| {
+            let commands = self.position_targets_rad.map(MotorCommand::Position);
+            let power_w: f64 = commands
+                .iter()
+                .enumerate()
+                .map(|(j, c)| {
+                    let out =
+                        self.motor
+                            .output(*c, state.joint_pos_rad[j], state.joint_vel_rad_per_s[j]);
+                    out.electrical_power_w().max(0.0)
+                })
+                .sum();
+            power_w * self.episode.config.sim.control_dt_secs()
+        });
+        let outcome = self.score(state, &action, &prev_action, energy_j, reward_terms_out);
+        obs_out.copy_from_slice(&self.obs);
+        Ok(outcome)
     }
 
     /// Torque each motor applied at its joint in the last physics step, N m ([`JOINT_NAMES`]
@@ -699,5 +815,57 @@ impl TripodEnv {
     /// The robot model of this episode.
     pub fn model(&self) -> &RobotModel {
         &self.model
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An external engine that reports exactly what this env's backend simulated gets the
+    /// same observation, reward terms and episode end: the co-simulation path scores with
+    /// the same code.
+    #[test]
+    fn an_external_step_scores_like_the_env_s_own() {
+        let cfg = EnvConfig::default();
+        let mut own = TripodEnv::new(cfg.clone()).unwrap();
+        let mut ext = TripodEnv::new(cfg).unwrap();
+        let dim = own.observation_dim();
+        let (mut obs_a, mut obs_b) = (vec![0.0; dim], vec![0.0; dim]);
+        let k = own.reward_terms().len();
+        let (mut terms_a, mut terms_b) = (vec![0.0; k], vec![0.0; k]);
+        own.reset(Some(7), &mut obs_a).unwrap();
+        ext.reset(Some(7), &mut obs_b).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..30 {
+            let action: Vec<f32> = (0..NUM_JOINTS)
+                .map(|_| rng.random_range(-0.5..0.5))
+                .collect();
+            let a = own.step(&action, &mut obs_a, &mut terms_a).unwrap();
+            let targets = ext.begin_external_step(&action).unwrap();
+            assert_eq!(targets, own.position_targets_rad);
+            let state = own.state().unwrap().clone();
+            let energy = own.info()[INFO_DIM - 1] * own.config().sim.control_dt_secs();
+            let b = ext
+                .end_external_step(&state, Some(energy), &mut obs_b, &mut terms_b)
+                .unwrap();
+            assert_eq!(obs_a, obs_b);
+            for (x, y) in terms_a.iter().zip(&terms_b) {
+                assert!(
+                    (x - y).abs() <= 1e-6 * x.abs().max(1.0),
+                    "{terms_a:?} {terms_b:?}"
+                );
+            }
+            assert_eq!((a.terminated, a.truncated), (b.terminated, b.truncated));
+        }
+        // An end without a begin, and a torque-mode env, are refused.
+        assert!(ext
+            .end_external_step(own.state().unwrap(), None, &mut obs_b, &mut terms_b)
+            .is_err());
+        let mut torque = EnvConfig::default();
+        torque.motor.mode = ControlMode::Torque;
+        let mut env = TripodEnv::new(torque).unwrap();
+        env.reset(Some(0), &mut obs_a).unwrap();
+        assert!(env.begin_external_step(&[0.0; NUM_JOINTS]).is_err());
     }
 }

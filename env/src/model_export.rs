@@ -420,7 +420,10 @@ pub fn mjcf(cfg: &EnvConfig) -> String {
         "compiler",
         &[("angle", "radian"), ("autolimits", "true")],
     );
-    // Position actuators' velocity gain is stiff damping: implicit in velocity.
+    // Position actuators' velocity gain is stiff damping: implicit in velocity. An elliptic
+    // friction cone with a high impratio (mujoco_menagerie's legged robots' setting) keeps
+    // standing feet from creeping under MuJoCo's soft contacts (10 mm in 3 s with the
+    // default pyramidal cone; the reduced backend's Coulomb friction holds them exactly).
     leaf(
         &mut w,
         "option",
@@ -428,6 +431,8 @@ pub fn mjcf(cfg: &EnvConfig) -> String {
             ("timestep", &num(cfg.sim.physics_dt_secs)),
             ("gravity", &nums(&[0.0, 0.0, -cfg.sim.gravity_m_per_s2])),
             ("integrator", "implicitfast"),
+            ("cone", "elliptic"),
+            ("impratio", "100"),
         ],
     );
 

@@ -89,3 +89,8 @@ def test_rendering_without_its_extra_names_it(clean: Path, tmp_path: Path) -> No
     r = subprocess.run([str(clean), "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "pip install 'tripod-gym[render]'" in r.stdout
+    # And so does sim2sim on MuJoCo, as one line.
+    r = _run(clean, "sim2sim", "--engines", "reduced,mujoco", "--episodes", "1",
+             "--max-steps", "5", cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "pip install 'tripod-gym[render]'" in r.stderr, r.stderr

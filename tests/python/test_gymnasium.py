@@ -171,3 +171,24 @@ def test_invalid_seeds_and_counts_raise_value_errors() -> None:
     for kwargs in ({"num_threads": -1}, {"num_envs": 0}):
         with pytest.raises(tripod_gym.ConfigError):
             tripod_gym.TripodVectorEnv(**{"num_envs": 2, **kwargs})
+
+
+@pytest.mark.parametrize("mode", ["sync", "vector_entry_point"])
+def test_make_vec_max_episode_steps_truncates_in_every_mode(mode: str) -> None:
+    # gymnasium's convention (RLlib's env runners rely on it): make_vec(..., max_episode_steps=N)
+    # truncates at step N, whatever the vectorisation.
+    env = gym.make_vec("tripod_gym/Stand-v0", num_envs=2, vectorization_mode=mode,
+                       max_episode_steps=7)
+    env.reset(seed=0)
+    for step in range(1, 8):
+        _, _, terminated, truncated, _ = env.step(np.zeros((2, 9), np.float32))
+        assert not terminated.any()
+        assert truncated.all() == (step == 7), (step, truncated)
+    env.close()
+    # A limit above the env's own leaves the env's: both modes end at the config's 5.
+    env = gym.make_vec("tripod_gym/Stand-v0", num_envs=1, vectorization_mode=mode,
+                       max_episode_steps=50, task_max_episode_steps=5)
+    env.reset(seed=0)
+    ends = [bool(env.step(np.zeros((1, 9), np.float32))[3][0]) for _ in range(5)]
+    assert ends == [False] * 4 + [True]
+    env.close()

@@ -76,9 +76,9 @@ def test_sim2sim_command_reports_both_backends(tmp_path, capsys) -> None:
     import json
 
     report = json.loads(out.read_text())
-    assert len(report["episodes"]) == 2
+    assert report["engines"] == ["reduced", "rapier"] and len(report["episodes"]) == 2
     for row in report["episodes"]:
         assert row["reduced"]["steps"] == row["rapier"]["steps"] == 50
         # Standing still on both engines: the platforms stay within 1 cm of each other.
-        assert row["final_position_difference_m"] < 0.01
+        assert row["vs"]["rapier"]["final_position_difference_m"] < 0.01
     assert "reduced vs rapier" in capsys.readouterr().out

@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 
 pub mod analysis;
 pub mod config;
+pub mod cosim;
 pub mod datasets;
 pub mod error;
 pub mod gait;
@@ -30,6 +31,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vec_env::NativeVecEnv>()?;
     m.add_class::<vec_env::VecStepResult>()?;
     m.add_class::<gait::NativeGait>()?;
+    m.add_class::<cosim::NativeCoSimEnv>()?;
     m.add_function(wrap_pyfunction!(vec_env::bench_batch, m)?)?;
     Ok(())
 }

@@ -16,7 +16,7 @@ COMMANDS = {
     "export": ("export", "train", "a trained run as one ONNX policy file (normalisation, actor, contract)"),
     "bench": ("bench", None, "env steps/s of the Rust batch and of each Python API"),
     "figures": ("figures", "train", "the thesis's figs. 4.1-4.10 and a mass-distribution study from the models"),
-    "sim2sim": ("sim2sim", None, "a policy on both physics backends from the same seeds: how far they differ"),
+    "sim2sim": ("sim2sim", None, "a policy on several physics engines (reduced, rapier, mujoco) from the same seeds: how far they differ"),
     "rollout": ("rollout", None, "record a policy's episodes in many envs to MCAP shards (a dataset)"),
     "replay": ("replay", None, "re-simulate a recorded episode and check it bit for bit"),
     "export-model": ("model_export", None, "the configured robot as URDF or MJCF (Pinocchio, MuJoCo, rviz)"),
@@ -50,6 +50,8 @@ def main(argv: list[str] | None = None) -> None:
         if e.name is None or e.name.split(".")[0] in ("tripod_gym", "_native"):
             raise
         hint = f": pip install 'tripod-gym[{extra}]'" if extra else ""
+        if "pip install" in str(e):  # an optional part of a verb names its own extra
+            hint = f": {str(e).split(': ', 1)[-1]}"
         print(f"python -m tripod_gym {cmd}: error: it needs the package {e.name!r}{hint}",
               file=sys.stderr)
         sys.exit(1)

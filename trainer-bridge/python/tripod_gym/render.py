@@ -138,7 +138,8 @@ def _import_mujoco() -> Any:
         import mujoco  # type: ignore[import-untyped]
     except ModuleNotFoundError as e:
         raise ModuleNotFoundError(
-            "rendering needs MuJoCo: pip install 'tripod-gym[render]'", name="mujoco") from e
+            "MuJoCo (frames, the MuJoCo engine) is not installed: pip install 'tripod-gym[render]'",
+            name="mujoco") from e
     _headless_gl(mujoco)
     return mujoco
 

@@ -46,7 +46,9 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
 
     Every info key of the single env is present as an array with its ``_<key>`` mask.
     Keywords: ``num_envs``, ``autoreset_mode`` (enum or its name), ``num_threads`` (default:
-    all cores; results do not depend on it), and every config keyword of
+    all cores; results do not depend on it), ``max_episode_steps`` (``gymnasium.make_vec``'s:
+    episodes truncate at that many steps, or at the config's own limit if it is shorter, as
+    the sync mode's ``TimeLimit`` does), and every config keyword of
     :class:`tripod_gym.TripodEnv`.
     """
 
@@ -63,6 +65,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         camera_name: str = "track",
         live_host: str = "127.0.0.1",
         live_port: int = LIVE_PORT,
+        max_episode_steps: int | None = None,
         **kwargs: Any,
     ) -> None:
         self._render_settings = RenderSettings.of(render_mode, width, height, camera_name,
@@ -85,7 +88,17 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         self.render_mode = render_mode
         if num_threads is not None:
             check_count(num_threads, "num_threads")
-        self._setup(build_config(task, config, **kwargs), int(num_envs), num_threads)
+        config_toml = build_config(task, config, **kwargs)
+        if max_episode_steps is not None:
+            # gymnasium.make_vec's `max_episode_steps=N` (it passes the spec's or the caller's
+            # to a vector entry point): the TimeLimit of the sync mode truncates at N, or
+            # earlier where the env's own limit is shorter, and so does this.
+            check_count(max_episode_steps, "max_episode_steps")
+            own = int(tomllib.loads(config_toml)["task"]["max_episode_steps"])
+            if max_episode_steps < own:
+                config_toml = build_config(task, config_toml,
+                                           task_max_episode_steps=int(max_episode_steps))
+        self._setup(config_toml, int(num_envs), num_threads)
 
     def _setup(self, config_toml: str, num_envs: int, num_threads: int | None) -> None:
         self._native = _native.NativeVecEnv(
