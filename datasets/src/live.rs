@@ -46,7 +46,10 @@ impl LiveView {
             .map_err(|e| Error::Invalid {
                 name: "live view",
                 value: format!("{host}:{port}"),
-                reason: format!("could not start the WebSocket server: {e}"),
+                reason: format!(
+                    "could not start the WebSocket server: {e} (another live view on this \
+                     port? port 0 takes a free one)"
+                ),
             })?;
         let channel = |topic: String| ChannelBuilder::new(topic).context(&ctx);
         Ok(Self {

@@ -171,6 +171,9 @@ pub struct TripodEnv {
     /// The action of an external step begun and not yet ended
     /// ([`TripodEnv::begin_external_step`]).
     external_action: Option<[f32; NUM_JOINTS]>,
+    /// Simulated time of the last external step's state (of the reset while there is none),
+    /// s: when random pushes fall due in co-simulation.
+    external_time_secs: f64,
 }
 
 /// The full state of an env's random generator (ChaCha8: key, stream, position). Captured at
@@ -234,6 +237,7 @@ impl TripodEnv {
             joint_effort_nm: [0.0; NUM_JOINTS],
             tracking_over_steps: [0; NUM_JOINTS],
             external_action: None,
+            external_time_secs: 0.0,
         })
     }
 
@@ -366,6 +370,8 @@ impl TripodEnv {
             f64::INFINITY
         };
         let state = self.physics.as_ref().expect("just built").state().clone();
+        self.external_action = None;
+        self.external_time_secs = state.time_secs;
         self.observe(&state);
         self.update_info(&state, 0.0);
         Ok(())
@@ -546,14 +552,8 @@ impl TripodEnv {
         let decimation = cfg.sim.control_decimation;
         let mut push = external_push;
         let mut physics = self.physics.take().expect("checked by the caller");
-        if physics.state().time_secs >= self.next_push_secs {
-            let dr = &cfg.randomization;
-            let angle = self.rng.random_range(0.0..std::f64::consts::TAU);
-            let dv = self.rng.random_range(0.0..=dr.push_velocity_m_per_s);
-            let mass = cfg.robot.total_mass_kg();
-            let random = Vector3::new(angle.cos(), angle.sin(), 0.0) * dv * mass;
+        if let Some(random) = self.draw_push(physics.state().time_secs) {
             push = Some(push.map_or(random, |p| p + random));
-            self.next_push_secs += dr.push_interval_secs * self.rng.random_range(0.5..1.5);
         }
         let mut energy_j = 0.0;
         let mut fault = false;
@@ -616,6 +616,22 @@ impl TripodEnv {
         outcome
     }
 
+    /// The random push due at `time_secs` (a momentum change of the platform, N s), if one
+    /// is, and the time of the next.
+    fn draw_push(&mut self, time_secs: f64) -> Option<Vector3<f64>> {
+        if time_secs < self.next_push_secs {
+            return None;
+        }
+        let cfg = &self.episode.config;
+        let dr = &cfg.randomization;
+        let angle = self.rng.random_range(0.0..std::f64::consts::TAU);
+        let dv = self.rng.random_range(0.0..=dr.push_velocity_m_per_s);
+        let mass = cfg.robot.total_mass_kg();
+        let random = Vector3::new(angle.cos(), angle.sin(), 0.0) * dv * mass;
+        self.next_push_secs += dr.push_interval_secs * self.rng.random_range(0.5..1.5);
+        Some(random)
+    }
+
     /// Everything after the physics of a control step that ended in `state`: sensors and
     /// observation, the task's running state, termination, the reward terms (into
     /// `reward_terms_out`) and the info. `energy_j`: electrical energy drawn over the step.
@@ -672,12 +688,27 @@ impl TripodEnv {
     /// Co-simulation, first half: another engine (MuJoCo in `python -m tripod_gym sim2sim`)
     /// simulates this control step. Checks `action` as [`TripodEnv::step`] does and returns
     /// the joints' position targets (rate-limited as in a step), which the engine's servos
-    /// track; then simulate, and call [`TripodEnv::end_external_step`] with the resulting
-    /// state. Position mode only. This env's own backend does not move.
-    pub fn begin_external_step(&mut self, action: &[f32]) -> Result<[f64; NUM_JOINTS]> {
+    /// track (the episode's actuation latency is the engine's to apply: commands take effect
+    /// `latency_steps + 1` physics steps late here), and the random push due now, a momentum
+    /// change of the platform's centre of mass (N s) for the engine to apply in the step's
+    /// first physics step. Then simulate, and call [`TripodEnv::end_external_step`] with the
+    /// resulting state. Position mode only; one step at a time (a reset abandons a begun
+    /// one). This env's own backend does not move.
+    #[allow(clippy::type_complexity)]
+    pub fn begin_external_step(
+        &mut self,
+        action: &[f32],
+    ) -> Result<([f64; NUM_JOINTS], Option<[f64; 3]>)> {
         let action = checked_action(action, self.base_cfg.action_bounds, 0)?;
         if !self.episode_running || self.physics.is_none() {
             return Err(Error::NeedsReset { env_index: 0 });
+        }
+        if self.external_action.is_some() {
+            return Err(Error::invalid(
+                "external step",
+                "begun twice",
+                "end the begun step (end_external_step) or reset first",
+            ));
         }
         if self.episode.config.motor.mode != ControlMode::Position {
             return Err(Error::invalid(
@@ -690,7 +721,10 @@ impl TripodEnv {
         let mut command = map.commands(&action);
         map.limit_target_steps(&mut command, &mut self.position_targets_rad);
         self.external_action = Some(action);
-        Ok(self.position_targets_rad)
+        let push = self
+            .draw_push(self.external_time_secs)
+            .map(|p| [p.x, p.y, p.z]);
+        Ok((self.position_targets_rad, push))
     }
 
     /// Co-simulation: what this episode's motor model (strength randomisation included) does
@@ -734,6 +768,7 @@ impl TripodEnv {
             ));
         };
         self.elapsed_steps += 1;
+        self.external_time_secs = state.time_secs;
         let prev_action = self.last_action;
         self.last_action = action;
         if !state.is_sane() {
@@ -827,7 +862,12 @@ mod tests {
     /// the same code.
     #[test]
     fn an_external_step_scores_like_the_env_s_own() {
-        let cfg = EnvConfig::default();
+        // Randomisation on, pushes every ~0.2 s: the push draws keep the generators of
+        // both envs in step, or the sensor noise would differ.
+        let mut cfg = EnvConfig::default();
+        cfg.randomization.enabled = true;
+        cfg.randomization.push_interval_secs = 0.2;
+        cfg.randomization.push_velocity_m_per_s = 0.1;
         let mut own = TripodEnv::new(cfg.clone()).unwrap();
         let mut ext = TripodEnv::new(cfg).unwrap();
         let dim = own.observation_dim();
@@ -837,13 +877,15 @@ mod tests {
         own.reset(Some(7), &mut obs_a).unwrap();
         ext.reset(Some(7), &mut obs_b).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        for _ in 0..30 {
+        let mut pushes = 0;
+        for _ in 0..60 {
             let action: Vec<f32> = (0..NUM_JOINTS)
                 .map(|_| rng.random_range(-0.5..0.5))
                 .collect();
             let a = own.step(&action, &mut obs_a, &mut terms_a).unwrap();
-            let targets = ext.begin_external_step(&action).unwrap();
+            let (targets, push) = ext.begin_external_step(&action).unwrap();
             assert_eq!(targets, own.position_targets_rad);
+            pushes += usize::from(push.is_some());
             let state = own.state().unwrap().clone();
             let energy = own.info()[INFO_DIM - 1] * own.config().sim.control_dt_secs();
             let b = ext
@@ -858,7 +900,15 @@ mod tests {
             }
             assert_eq!((a.terminated, a.truncated), (b.terminated, b.truncated));
         }
-        // An end without a begin, and a torque-mode env, are refused.
+        assert!(pushes >= 3, "{pushes} pushes in 1.2 s");
+        // An end without a begin, a second begin, and a torque-mode env are refused; a reset
+        // abandons a begun step.
+        assert!(ext
+            .end_external_step(own.state().unwrap(), None, &mut obs_b, &mut terms_b)
+            .is_err());
+        ext.begin_external_step(&[0.0; NUM_JOINTS]).unwrap();
+        assert!(ext.begin_external_step(&[0.0; NUM_JOINTS]).is_err());
+        ext.reset(Some(1), &mut obs_b).unwrap();
         assert!(ext
             .end_external_step(own.state().unwrap(), None, &mut obs_b, &mut terms_b)
             .is_err());

@@ -66,6 +66,17 @@ def test_sim2sim_flags_a_learned_policy_s_falls_and_reports_its_return_differenc
     row = report["episodes"][0]
     assert isinstance(row["mujoco"]["terminated"], bool)
     assert np.isfinite(row["vs"]["mujoco"]["return_difference"])
-    assert report["summary"]["mujoco"]["falls"] == int(row["mujoco"]["terminated"])
+    assert row["vs"]["mujoco"]["return_difference"] == pytest.approx(
+        row["reduced"]["return"] - row["mujoco"]["return"])
     with pytest.raises(ConfigError, match="each once"):
         compare("zero", engines=("reduced", "reduced"))
+
+
+def test_a_fall_on_mujoco_is_flagged() -> None:
+    # A tilt limit of 0.02 rad makes random actions "fall" within a few steps on any engine:
+    # the episode must end terminated, and the report must count it.
+    report = compare("random:1", "walk", episodes=2, max_steps=200,
+                     engines=("reduced", "mujoco"), task_max_tilt_rad=0.02)
+    for row in report["episodes"]:
+        assert row["mujoco"]["terminated"] and row["mujoco"]["steps"] < 200
+    assert report["summary"]["mujoco"]["falls"] == 2

@@ -205,3 +205,19 @@ def test_human_mode_steps_in_real_time() -> None:
         env.step(np.zeros(9, np.float32))
     assert time.monotonic() - start >= 0.45  # 25 control steps of 20 ms
     env.close()
+
+
+def test_a_copy_of_a_live_env_takes_a_free_port() -> None:
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago, as a fixed one
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = TripodEnv(task="stand", render_mode="human", live_port=port)
+    env.reset(seed=0)
+    assert env.live_view_port == port
+    copy = pickle.loads(pickle.dumps(env))
+    copy.reset(seed=0)  # its own server: no clash with the original's port
+    assert copy.live_view_port and copy.live_view_port != port
+    copy.close()
+    env.close()

@@ -166,11 +166,18 @@ impl NativeCoSimEnv {
         })
     }
 
-    /// The position targets for `action` (checked as `step` checks it).
-    fn begin_step(&self, py: Python<'_>, action: Vec<f32>) -> PyResult<Vec<f64>> {
+    /// `(position targets, push)` for `action` (checked as `step` checks it): the push due
+    /// now as the platform's momentum change (N s), or None.
+    #[allow(clippy::type_complexity)]
+    fn begin_step(
+        &self,
+        py: Python<'_>,
+        action: Vec<f32>,
+    ) -> PyResult<(Vec<f64>, Option<Vec<f64>>)> {
         guard(py, || {
-            let targets = self.lock().env.begin_external_step(&action);
-            Ok(targets.map_err(|e| to_py(py, e))?.to_vec())
+            let begun = self.lock().env.begin_external_step(&action);
+            let (targets, push) = begun.map_err(|e| to_py(py, e))?;
+            Ok((targets.to_vec(), push.map(|p| p.to_vec())))
         })
     }
 

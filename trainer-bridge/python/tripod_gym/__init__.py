@@ -10,13 +10,15 @@ deterministic gymnasium and stable-baselines3 environments, simulated in Rust.
 from __future__ import annotations
 
 import os as _os
+import sys as _sys
 
 import gymnasium as gym
 
 # MuJoCo (the renderer, tripod_gym.render) picks its OpenGL platform when first imported:
-# headless, that must be EGL, so say so before anything imports it. An explicit MUJOCO_GL or
+# headless on Linux, that must be EGL, so say so before anything imports it. An explicit MUJOCO_GL or
 # a display wins.
-if not (_os.environ.get("MUJOCO_GL") or _os.environ.get("DISPLAY")
+if _sys.platform.startswith("linux") and not (
+        _os.environ.get("MUJOCO_GL") or _os.environ.get("DISPLAY")
         or _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ["MUJOCO_GL"] = "egl"
 

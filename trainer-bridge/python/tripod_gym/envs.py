@@ -310,7 +310,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return {"config_toml": self.config_toml, "init_args": self._init_args, "render": self._render_settings}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self._render_settings = state["render"]
+        self._render_settings = state["render"].for_copy()
         self.render_mode = self._render_settings.mode
         self._init_args = state["init_args"]
         self._np_random = None

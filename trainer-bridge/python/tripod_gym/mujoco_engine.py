@@ -22,8 +22,8 @@ Two servos (``servo``):
   each control step.
 
 MuJoCo's contacts are soft (about 0.6 mm of penetration standing) and have no restitution.
-Pushes of domain randomisation are not applied in MuJoCo; ``sim2sim`` turns them off on
-every engine when MuJoCo is one of them.
+Domain randomisation's pushes reach MuJoCo as the same momentum change of the platform, in
+the same control step, from the same generator.
 """
 
 from __future__ import annotations
@@ -118,15 +118,20 @@ class MujocoTripodEnv:
         d.qvel[6:] = init["joint_vel_rad_per_s"]
         d.ctrl[:] = init["joint_pos_rad"] if self.servo == "mjcf" else 0.0
         mj.mj_forward(self.model, d)
-        # Targets reach the servos `latency` physics steps late (the motor model's queue).
+        # Targets reach the servos `latency + 1` physics steps late, as through the env's
+        # command queue (which holds latency + 1 commands, the initial pose at first).
         self._queue: deque[NDArray[np.float64]] = deque(
-            [np.array(init["joint_pos_rad"], dtype=np.float64)] * self._latency)
+            [np.array(init["joint_pos_rad"], dtype=np.float64)] * (self._latency + 1))
 
-    def _simulate(self, targets: list[float]) -> float | None:
-        """One control step; the electrical energy drawn (J) with the motor servo."""
+    def _simulate(self, targets: list[float], push_n_s: list[float] | None) -> float | None:
+        """One control step, the push (a momentum change of the platform, N s) in its first
+        physics step; the electrical energy drawn (J) with the motor servo."""
         mj, m, d = self.mujoco, self.model, self.data
         energy = 0.0
-        for _ in range(self._decimation):
+        for k in range(self._decimation):
+            # xfrc_applied acts at the body's centre of mass, as the backends' impulse does.
+            d.xfrc_applied[self._bodies[0], :3] = (
+                np.asarray(push_n_s) / self._dt if (push_n_s is not None and k == 0) else 0.0)
             self._queue.append(np.asarray(targets, dtype=np.float64))
             applied = self._queue.popleft()
             if self.servo == "mjcf":
@@ -138,6 +143,10 @@ class MujocoTripodEnv:
                 m.dof_damping[6:] = damping
                 energy += power * self._dt
             mj.mj_step(m, d)
+        d.xfrc_applied[self._bodies[0]] = 0.0
+        # mj_step leaves positions, velocities of sites and bodies, and contacts as they were
+        # before its integration: bring them to the new state before reading it.
+        mj.mj_forward(m, d)
         return None if self.servo == "mjcf" else energy
 
     def _state(self) -> dict[str, Any]:
@@ -203,8 +212,8 @@ class MujocoTripodEnv:
         return obs, self._info([0.0] * len(self.reward_terms), False)
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        targets = self._native.begin_step(np.asarray(action, dtype=np.float32).tolist())
-        energy = self._simulate(targets)
+        targets, push = self._native.begin_step(np.asarray(action, dtype=np.float32).tolist())
+        energy = self._simulate(targets, push)
         obs, reward, terms, terminated, truncated, fault = self._native.end_step(
             self._state(), energy)
         return obs, float(reward), terminated, truncated, self._info(terms, fault)

@@ -76,6 +76,11 @@ class RenderSettings:
             raise ConfigError(f"live_port must be a port number in 0..65535, got {live_port!r}")
         return cls(mode, int(width), int(height), camera_name, str(live_host), int(live_port))
 
+    def for_copy(self) -> "RenderSettings":
+        """The settings of a copy (pickle, deepcopy): a live view on a free port, as the
+        original's holds its own."""
+        return dataclasses.replace(self, live_port=0) if self.mode == "human" else self
+
 
 class View:
     """One env API's rendering: frames on demand, or the live view and its pacing.
@@ -147,7 +152,8 @@ def _import_mujoco() -> Any:
 def _headless_gl(mujoco: Any) -> None:
     """MuJoCo imported before tripod_gym on a machine without a display has chosen GLFW,
     which cannot open a context there: switch its renderer to EGL, or say what to do."""
-    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+    if (not sys.platform.startswith("linux") or os.environ.get("DISPLAY")
+            or os.environ.get("WAYLAND_DISPLAY")):
         return
     try:
         from mujoco.rendering.classic import gl_context  # type: ignore[import-untyped]

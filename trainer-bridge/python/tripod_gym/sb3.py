@@ -79,9 +79,10 @@ class TripodVecEnv(Recordable, VecEnv):
     ``VecMonitor(info_keywords=...)``.
 
     ``seed(s)`` takes effect at the next ``reset`` (env i gets ``s + i``), as in SB3.
-    Keywords are those of :class:`tripod_gym.TripodEnv` plus ``num_envs`` and ``num_threads``;
-    ``render_mode="rgb_array"`` (with ``width``, ``height``, ``camera_name``) makes
-    ``get_images()``, and so SB3's ``render()``, draw every env.
+    Keywords are those of :class:`tripod_gym.TripodEnv` plus ``num_envs`` and ``num_threads``,
+    but for the live view: ``render_mode`` is ``"rgb_array"`` or None (SB3's own
+    ``render("human")`` shows frames in a window); with ``"rgb_array"`` (and ``width``,
+    ``height``, ``camera_name``) ``get_images()``, and so SB3's ``render()``, draw every env.
     """
 
     def __init__(

@@ -7,8 +7,8 @@ exported MJCF simulated by MuJoCo (:mod:`tripod_gym.mujoco_engine`; needs
 (``--servo motor``, default) or by the MJCF's position actuators, the motor's servo gains
 mapped to MuJoCo (``--servo mjcf``). Each episode
 resets every engine from the same seed (same command, same reset noise, same domain
-randomisation) and runs the policy closed loop on each engine's own observations. With
-MuJoCo among the engines, randomised pushes are off on all of them (MuJoCo gets none).
+randomisation, pushes included) and runs the policy closed loop on each engine's own
+observations.
 Reported per episode, for each engine: return, length, whether it fell (terminated before
 the time limit) and its horizontal displacement; against the first engine: the return
 difference, the platform's position difference at the end and its RMS over the episode, and
@@ -62,8 +62,6 @@ def compare(policy: str | Path, task: str | None = None, episodes: int = 4, seed
         config["config"] = probe.config_toml  # a learned policy's own, else the defaults
     if task is None and probe.metadata is None:
         task = "walk"
-    if "mujoco" in engines:
-        config.setdefault("randomization_push_velocity_m_per_s", 0.0)
     envs = {e: _make(e, task, servo, **config) for e in engines}
     ref = engines[0]
     dt = 1.0 / float(envs[ref].metadata["render_fps"])

@@ -244,7 +244,7 @@ class TripodVectorEnv(Recordable, gym.vector.VectorEnv[NDArray[np.float32], NDAr
         args = state["init_args"]
         self._init_args = args
         self.autoreset_mode = args["autoreset_mode"]
-        self._render_settings = state["render"]
+        self._render_settings = state["render"].for_copy()
         self.render_mode = self._render_settings.mode
         self._setup(state["config_toml"], args["num_envs"], args["num_threads"])
         self._is_copy = True
