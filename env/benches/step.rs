@@ -2,9 +2,11 @@
 //!
 //! Criterion measures one world's control step (10 physics steps at the default 50 Hz
 //! control / 500 Hz physics) on each physics backend and a 64-env batch step on 1 and 2
-//! threads; a summary at the end prints, per backend, the medians as CPU time per physics
-//! step, env steps/s, sim-seconds per CPU-second and the 1 -> 2 thread ratio, and the
-//! reduced-to-rapier speed ratio. The summary times 1 and 2 threads back to back in each of
+//! threads; a summary at the end prints, per backend and workload (the standing hold with
+//! zero actions; on the reduced backend also exploratory, seeded random actions in
+//! [-0.5, 0.5] new at every step), the medians as CPU time per physics step, env steps/s,
+//! sim-seconds per CPU-second and the 1 -> 2 thread ratio, and the reduced-to-rapier speed
+//! ratio. The summary times 1 and 2 threads back to back in each of
 //! 7 rounds and takes the median of the rounds' ratios: a noisy host then slows both sides
 //! of a ratio alike.
 //!
@@ -96,14 +98,39 @@ fn batch_env(backend: Backend, threads: usize) -> VecEnv {
     v
 }
 
-/// Seconds per batch step over `steps` steps.
-fn time_steps(v: &mut VecEnv, steps: usize) -> f64 {
-    let actions = vec![0.0f32; NUM_ENVS * 9];
+/// What the policy does while timed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Workload {
+    /// Zero actions: the standing hold.
+    Hold,
+    /// Exploratory: seeded uniform random actions in [-0.5, 0.5] (targets nominal +- 0.3
+    /// rad), new at every step, as early training and dataset generation drive the joints.
+    Exploratory,
+}
+
+/// `steps` batches of actions for `workload` (the same sequence in every round).
+fn action_batches(workload: Workload, steps: usize) -> Vec<Vec<f32>> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    (0..steps)
+        .map(|_| {
+            (0..NUM_ENVS * 9)
+                .map(|_| match workload {
+                    Workload::Hold => 0.0,
+                    Workload::Exploratory => rng.random_range(-0.5..0.5),
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Seconds per batch step over the batches of `actions`.
+fn time_steps(v: &mut VecEnv, actions: &[Vec<f32>]) -> f64 {
     let t = Instant::now();
-    for _ in 0..steps {
-        v.step(&actions).unwrap();
+    for a in actions {
+        v.step(a).unwrap();
     }
-    t.elapsed().as_secs_f64() / steps as f64
+    t.elapsed().as_secs_f64() / actions.len() as f64
 }
 
 /// Seconds per batch step of the same 64 envs stepped without the `VecEnv`: split by hand
@@ -182,8 +209,9 @@ fn summary(_: &mut Criterion) {
     let control_dt = cfg.sim.control_dt_secs();
     let physics_per_control = cfg.sim.control_decimation as f64;
     println!(
-        "\n== tripod-env speed summary (64 envs, zero actions; medians of 7 rounds, each \
-         round timing 1 and 2 threads back to back) =="
+        "\n== tripod-env speed summary (64 envs; the hold (zero actions) and, on the reduced \
+         backend, exploratory actions; medians of 7 rounds, each round timing 1 and 2 threads \
+         back to back) =="
     );
     // The machine's own two-thread ceiling, measured in the same interleaved way.
     let ceiling = median(
@@ -196,17 +224,24 @@ fn summary(_: &mut Criterion) {
          2 threads than on 1 (2.00 on two idle cores)"
     );
     let mut per_physics = Vec::new();
-    for backend in BACKENDS {
+    let runs = [
+        (Backend::Reduced, Workload::Hold),
+        (Backend::Reduced, Workload::Exploratory),
+        (Backend::Rapier, Workload::Hold),
+    ];
+    let mut hold_us = 0.0;
+    for (backend, workload) in runs {
         let steps = match backend {
             Backend::Reduced => 100,
             Backend::Rapier => 20,
         };
+        let actions = action_batches(workload, steps);
         let (mut single, mut dual) = (batch_env(backend, 1), batch_env(backend, 2));
         let mut by_hand = hand_split_envs(backend);
         let (mut ones, mut twos, mut ratios, mut hand) = (vec![], vec![], vec![], vec![]);
         for _ in 0..7 {
-            let one = time_steps(&mut single, steps);
-            let two = time_steps(&mut dual, steps);
+            let one = time_steps(&mut single, &actions);
+            let two = time_steps(&mut dual, &actions);
             ones.push(one);
             twos.push(two);
             ratios.push(one / two);
@@ -217,12 +252,22 @@ fn summary(_: &mut Criterion) {
         let (one, two, ratio) = (median(ones), median(twos), median(ratios));
         let hand = median(hand);
         let per_env_step = one / NUM_ENVS as f64;
-        per_physics.push(per_env_step / physics_per_control);
-        println!("{backend:?} backend:");
+        let us = per_env_step / physics_per_control * 1e6;
+        println!("{backend:?} backend, {workload:?} workload:");
         println!(
-            "  CPU time per 2 ms physics step of one world (motors, sensors, rewards included): {:.2} us",
-            per_env_step / physics_per_control * 1e6
+            "  CPU time per 2 ms physics step of one world (motors, sensors, rewards included): {us:.2} us"
         );
+        match (backend, workload) {
+            (Backend::Reduced, Workload::Hold) => hold_us = us,
+            (Backend::Reduced, Workload::Exploratory) => println!(
+                "  exploratory / hold, per physics step: {:.2}x (a profile: README, \"Measured\")",
+                us / hold_us
+            ),
+            _ => {}
+        }
+        if workload == Workload::Hold {
+            per_physics.push(per_env_step / physics_per_control);
+        }
         println!(
             "  env steps per CPU-second at {:.0} Hz control, 1 thread: {:.0}",
             1.0 / control_dt,
