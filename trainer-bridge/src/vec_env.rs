@@ -454,29 +454,40 @@ impl NativeVecEnv {
 }
 
 /// Env steps per second of the Rust batch alone (no Python in the loop): `num_envs` envs
-/// stepped `num_steps` times, after one warm-up step, with the constant `actions`
-/// (`num_envs x 9`, so Python-side timings can use the very same ones).
+/// stepped `num_steps` times, after one warm-up step, with `actions` (`cycle x num_envs x
+/// 9`: step k takes batch `k % cycle`, so Python-side timings can use the very same ones).
 #[pyfunction]
 #[pyo3(signature = (config_toml, actions, num_steps, num_threads=None))]
 pub fn bench_batch(
     py: Python<'_>,
     config_toml: &str,
-    actions: PyReadonlyArray2<'_, f32>,
+    actions: numpy::PyReadonlyArray3<'_, f32>,
     num_steps: usize,
     num_threads: Option<usize>,
 ) -> PyResult<f64> {
     guard(py, || {
         let cfg = parse(py, config_toml)?;
         let threads = resolve_threads(num_threads);
-        let num_envs = actions.shape()[0];
-        let actions: Vec<f32> = actions.as_array().iter().copied().collect();
+        let (cycle, num_envs) = (actions.shape()[0], actions.shape()[1]);
+        if cycle == 0 {
+            return Err(raise::<exc::ShapeError>(
+                py,
+                "actions: no batch".into(),
+                &[],
+            ));
+        }
+        let batches: Vec<Vec<f32>> = actions
+            .as_array()
+            .outer_iter()
+            .map(|b| b.iter().copied().collect())
+            .collect();
         py.detach(|| {
             let mut vec = VecEnv::new(cfg, num_envs, Some(threads), AutoresetMode::NextStep)?;
             vec.reset(Seeds::Base(0))?;
-            vec.step(&actions)?;
+            vec.step(&batches[0])?;
             let start = Instant::now();
-            for _ in 0..num_steps {
-                vec.step(&actions)?;
+            for k in 0..num_steps {
+                vec.step(&batches[k % cycle])?;
             }
             Ok((num_envs * num_steps) as f64 / start.elapsed().as_secs_f64())
         })

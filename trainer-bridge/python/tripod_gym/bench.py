@@ -1,6 +1,7 @@
 """``python -m tripod_gym bench``: env steps per second of the Rust batch alone and through
 each Python API (gymnasium VectorEnv, SB3 VecEnv, and gymnasium's SyncVectorEnv over the
-single env for reference), at several env counts. Medians of repeated timings; the machine's
+single env for reference), at several env counts, under a workload (``--workload``: small
+constant actions, the hold, or exploratory random actions). Medians of repeated timings; the machine's
 load shows in the spread, so compare ratios measured in the same run."""
 
 from __future__ import annotations
@@ -23,10 +24,44 @@ def _rate(step: Callable[[], object], steps: int, num_envs: int) -> float:
     return steps * num_envs / (time.perf_counter() - t)
 
 
+#: Workloads: what the actions are while timed.
+WORKLOADS = {
+    "constant": "the same small actions at every step, 0.3 x uniform in [-1, 1] per joint",
+    "hold": "zero actions: the standing hold",
+    "exploratory": "seeded uniform random actions in [-0.5, 0.5] (targets nominal +- 0.3 "
+                   "rad), new at every step (a cycle of 64 batches)",
+}
+
+
+def workload_actions(workload: str, num_envs: int) -> np.ndarray:
+    """The action batches of `workload`, ``(cycle, num_envs, 9)`` float32: step k of every
+    API takes batch ``k % cycle``."""
+    rng = np.random.default_rng(0)
+    if workload == "hold":
+        return np.zeros((1, num_envs, 9), np.float32)
+    if workload == "constant":
+        return (0.3 * rng.uniform(-1, 1, (1, num_envs, 9))).astype(np.float32)
+    if workload == "exploratory":
+        return rng.uniform(-0.5, 0.5, (64, num_envs, 9)).astype(np.float32)
+    raise ValueError(f"workload {workload!r}: one of {list(WORKLOADS)}")
+
+
+def _cycled(step: Callable[[np.ndarray], object], batches: np.ndarray) -> Callable[[], object]:
+    state = {"k": 0}
+
+    def run() -> object:
+        k = state["k"]
+        state["k"] = k + 1
+        return step(batches[k % len(batches)])
+
+    return run
+
+
 def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
-          threads: int | None, with_sync: bool) -> list[dict[str, Any]]:
+          threads: int | None, with_sync: bool, workload: str = "constant") -> list[dict[str, Any]]:
     """Times each API `repeats` times, interleaved (Rust, Python vector, SB3, Sync, Rust,
-    ...) so that drifts of the machine's speed hit all of them alike; returns medians."""
+    ...) so that drifts of the machine's speed hit all of them alike; returns medians. Every
+    API steps the same action batches (:data:`WORKLOADS`)."""
     import gymnasium as gym
 
     from .envs import TripodEnv
@@ -40,24 +75,23 @@ def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
     cfg = build_config(task)
     rows = []
     for n in env_counts:
-        # The same constant actions everywhere, so every API simulates the same thing.
-        rng = np.random.default_rng(0)
-        actions = (0.3 * rng.uniform(-1, 1, (n, 9))).astype(np.float32)
+        # The same actions everywhere, so every API simulates the same thing.
+        actions = workload_actions(workload, n)
         # Size each timing to about `seconds` from a quick probe of the Rust batch.
         probe = _native.bench_batch(cfg, actions, 3, threads)
         steps = max(3, int(seconds * probe / n))
         apis: dict[str, Callable[[], object]] = {}
         vec = TripodVectorEnv(n, task=task, num_threads=threads)
         vec.reset(seed=0)
-        apis["gymnasium_vector_env"] = lambda: vec.step(actions)  # noqa: B023
+        apis["gymnasium_vector_env"] = _cycled(vec.step, actions)
         if TripodVecEnv is not None:
             sb3 = TripodVecEnv(n, task=task, num_threads=threads)
             sb3.reset()
-            apis["sb3_vec_env"] = lambda: sb3.step(actions)  # noqa: B023
+            apis["sb3_vec_env"] = _cycled(sb3.step, actions)
         if with_sync and n <= 64:
             sync = gym.vector.SyncVectorEnv([lambda: TripodEnv(task=task) for _ in range(n)])
             sync.reset(seed=0)
-            apis["sync_vector_env"] = lambda: sync.step(actions)  # noqa: B023
+            apis["sync_vector_env"] = _cycled(sync.step, actions)
         for step in apis.values():
             step()  # warm-up
         samples: dict[str, list[float]] = {"rust_batch": [], **{k: [] for k in apis}}
@@ -157,6 +191,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="simulation threads (default: all)")
     p.add_argument("--no-sync", action="store_true", help="skip the SyncVectorEnv reference")
+    p.add_argument("--workload", default="constant", choices=list(WORKLOADS),
+                   help="; ".join(f"{k}: {v}" for k, v in WORKLOADS.items()))
     p.add_argument("--datasets", action="store_true",
                    help="instead: recording speed and load_episodes transitions/s")
     p.add_argument("--render", action="store_true",
@@ -178,11 +214,11 @@ def main(argv: list[str] | None = None) -> None:
     counts = [int(x) for x in a.envs.split(",")]
     import os
 
-    print(f"env steps/s, task {a.task}, {a.threads or os.cpu_count()} simulation threads, "
-          f"median of {a.repeats} (ratio to the Rust batch)")
+    print(f"env steps/s, task {a.task}, {a.workload} actions, {a.threads or os.cpu_count()} "
+          f"simulation threads, median of {a.repeats} (ratio to the Rust batch)")
     print(f"{'envs':>6} | {'Rust batch':>10} | {'gymnasium Vector':>17} | {'SB3 VecEnv':>17} | "
           f"{'SyncVectorEnv':>17}")
-    bench(a.task, counts, a.seconds, a.repeats, a.threads, not a.no_sync)
+    bench(a.task, counts, a.seconds, a.repeats, a.threads, not a.no_sync, a.workload)
 
 
 if __name__ == "__main__":
