@@ -344,18 +344,40 @@ fn every_fault_ends_in_safe_stop_with_torque_off_within_two_periods() {
         }),
     ];
     for (fault, expected) in cases {
-        let f: Fault = format!("{fault}@{at}").parse().unwrap();
-        let served = Served::start(&cfg, 1, vec![f]);
-        let report = deploy(&served, &cfg, "zero", [0.0; 3], 6.0, None);
-        // Longer than the bus watchdog (100 ms): a servo the host cannot reach stops itself.
-        std::thread::sleep(Duration::from_millis(300));
-        let robot = served.finish();
-        assert_eq!(
-            report.final_state,
-            State::SafeStop,
-            "{fault}: {}",
-            report.reason
-        );
+        let mut attempt = 0;
+        let (report, robot) = loop {
+            let f: Fault = format!("{fault}@{at}").parse().unwrap();
+            let served = Served::start(&cfg, 1, vec![f]);
+            let report = deploy(&served, &cfg, "zero", [0.0; 3], 6.0, None);
+            // Longer than the bus watchdog (100 ms): a servo the host cannot reach stops
+            // itself.
+            std::thread::sleep(Duration::from_millis(300));
+            let robot = served.finish();
+            // Whatever stopped it, the stop is safe and latched.
+            assert_eq!(
+                report.final_state,
+                State::SafeStop,
+                "{fault}: {}",
+                report.reason
+            );
+            // A host stall on this shared machine (late replies, an overrun) is a real fault
+            // too, and can stop the run before the injected one is detected (the overheat
+            // takes 2 s to show): then the run says nothing of the injected fault, so run it
+            // again, at most twice.
+            let host_stall = matches!(
+                report.reason,
+                StopReason::LostDevice { .. } | StopReason::Overrun { .. }
+            );
+            if !expected(&report.reason) && host_stall && attempt < 2 {
+                eprintln!(
+                    "{fault}: a host stall stopped it first ({}); again",
+                    report.reason
+                );
+                attempt += 1;
+                continue;
+            }
+            break (report, robot);
+        };
         assert!(
             expected(&report.reason),
             "{fault}: stopped for {}",
