@@ -353,7 +353,8 @@ impl TripodEnv {
             .extend(std::iter::repeat_n(hold, self.episode.latency_steps + 1));
         // One physics step holding the initial pose, so the first reading already carries the
         // contact forces and leg loads of standing (as the robot's first reading would).
-        let (drive, _) = self.drive(&hold, backend.state());
+        let s = backend.state();
+        let (drive, _) = self.drive(&hold, &s.joint_pos_rad, &s.joint_vel_rad_per_s);
         backend.step(&drive, None);
         self.physics = Some(backend);
         self.last_action = [0.0; NUM_JOINTS];
@@ -382,16 +383,13 @@ impl TripodEnv {
     fn drive(
         &self,
         commands: &[MotorCommand; NUM_JOINTS],
-        state: &RobotState,
+        q_rad: &[f64; NUM_JOINTS],
+        qd_rad_per_s: &[f64; NUM_JOINTS],
     ) -> (JointDrive, f64) {
         let mut drive = JointDrive::default();
         let mut power = 0.0;
         for (j, command) in commands.iter().enumerate() {
-            let d = self.motor.drive(
-                *command,
-                state.joint_pos_rad[j],
-                state.joint_vel_rad_per_s[j],
-            );
+            let d = self.motor.drive(*command, q_rad[j], qd_rad_per_s[j]);
             drive.torque_nm[j] = d.explicit_torque_nm;
             drive.damping_nm_s_per_rad[j] = d.damping_nm_s_per_rad;
             power += (d.voltage_v * d.current_a).max(0.0);
@@ -566,7 +564,8 @@ impl TripodEnv {
                 .expect("queue holds latency + 1 commands");
             physics.set_state_detail(StateDetail::within_control_step(k, decimation));
             let result = catch_unwind(AssertUnwindSafe(|| {
-                let (drive, power) = self.drive(&applied, physics.state());
+                let s = physics.state();
+                let (drive, power) = self.drive(&applied, &s.joint_pos_rad, &s.joint_vel_rad_per_s);
                 physics.step(&drive, if k == 0 { push } else { None });
                 (drive, power, physics.state().is_sane())
             }));
@@ -597,16 +596,9 @@ impl TripodEnv {
         let prev_action = self.last_action;
         self.last_action = *action;
         let outcome = if fault {
-            // The world is unusable: keep the last good observation, end the episode, flag it.
-            reward_terms_out.fill(0.0);
-            self.episode_running = false;
+            // The world is unusable: rebuilt at the next reset.
             self.physics = None;
-            StepOutcome {
-                reward: 0.0,
-                terminated: true,
-                truncated: false,
-                physics_fault: true,
-            }
+            self.end_in_fault(reward_terms_out)
         } else {
             let state = physics.state().clone();
             self.physics = Some(physics);
@@ -614,6 +606,19 @@ impl TripodEnv {
         };
         obs_out.copy_from_slice(&self.obs);
         outcome
+    }
+
+    /// Ends the episode in a physics fault: no reward, the last good observation kept, the
+    /// episode flagged.
+    fn end_in_fault(&mut self, reward_terms_out: &mut [f32]) -> StepOutcome {
+        reward_terms_out.fill(0.0);
+        self.episode_running = false;
+        StepOutcome {
+            reward: 0.0,
+            terminated: true,
+            truncated: false,
+            physics_fault: true,
+        }
     }
 
     /// The random push due at `time_secs` (a momentum change of the platform, N s), if one
@@ -737,12 +742,11 @@ impl TripodEnv {
         q_rad: &[f64; NUM_JOINTS],
         qd_rad_per_s: &[f64; NUM_JOINTS],
     ) -> (JointDrive, f64) {
-        let state = RobotState {
-            joint_pos_rad: *q_rad,
-            joint_vel_rad_per_s: *qd_rad_per_s,
-            ..RobotState::default()
-        };
-        self.drive(&targets_rad.map(MotorCommand::Position), &state)
+        self.drive(
+            &targets_rad.map(MotorCommand::Position),
+            q_rad,
+            qd_rad_per_s,
+        )
     }
 
     /// Co-simulation, second half: scores the control step an external engine simulated,
@@ -771,32 +775,19 @@ impl TripodEnv {
         self.external_time_secs = state.time_secs;
         let prev_action = self.last_action;
         self.last_action = action;
-        if !state.is_sane() {
-            reward_terms_out.fill(0.0);
-            self.episode_running = false;
-            obs_out.copy_from_slice(&self.obs);
-            return Ok(StepOutcome {
-                reward: 0.0,
-                terminated: true,
-                truncated: false,
-                physics_fault: true,
+        let outcome = if !state.is_sane() {
+            self.end_in_fault(reward_terms_out)
+        } else {
+            let energy_j = energy_j.unwrap_or_else(|| {
+                let (_, power_w) = self.external_motor_drive(
+                    &self.position_targets_rad,
+                    &state.joint_pos_rad,
+                    &state.joint_vel_rad_per_s,
+                );
+                power_w * self.episode.config.sim.control_dt_secs()
             });
-        }
-        let energy_j = energy_j.unwrap_or_else(|| {
-            let commands = self.position_targets_rad.map(MotorCommand::Position);
-            let power_w: f64 = commands
-                .iter()
-                .enumerate()
-                .map(|(j, c)| {
-                    let out =
-                        self.motor
-                            .output(*c, state.joint_pos_rad[j], state.joint_vel_rad_per_s[j]);
-                    out.electrical_power_w().max(0.0)
-                })
-                .sum();
-            power_w * self.episode.config.sim.control_dt_secs()
-        });
-        let outcome = self.score(state, &action, &prev_action, energy_j, reward_terms_out);
+            self.score(state, &action, &prev_action, energy_j, reward_terms_out)
+        };
         obs_out.copy_from_slice(&self.obs);
         Ok(outcome)
     }

@@ -30,9 +30,11 @@ use crate::config::EnvConfig;
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, MotorConfig};
 use crate::physics::reduced::dynamics::{parent_of, TreeModel};
-use crate::physics::reduced::tree_model;
+use crate::physics::reduced::{leg_contact_spheres, tree_model, PointSpec};
 use crate::physics::Backend;
-use crate::robot::{JOINTS_PER_LEG, JOINT_NAMES, LEG_NAMES, LINK_NAMES, NUM_JOINTS, NUM_LINKS};
+use crate::robot::{
+    JOINTS_PER_LEG, JOINT_NAMES, LEG_NAMES, LINK_NAMES, NUM_JOINTS, NUM_LEGS, NUM_LINKS,
+};
 
 /// Name of the robot in both formats, and the stem of its file.
 pub const MODEL_NAME: &str = "tripod";
@@ -153,6 +155,8 @@ impl MjcfActuator {
 struct Robot<'a> {
     cfg: &'a EnvConfig,
     tree: TreeModel,
+    /// The leg spheres the reduced backend collides.
+    spheres: [PointSpec; 2 * NUM_LEGS],
     /// Height of the platform origin standing in the nominal pose, m.
     standing_height_m: f64,
 }
@@ -169,6 +173,7 @@ impl<'a> Robot<'a> {
         Self {
             cfg,
             tree: tree_model(&params),
+            spheres: leg_contact_spheres(&params),
             standing_height_m,
         }
     }
@@ -190,22 +195,13 @@ impl<'a> Robot<'a> {
         self.cfg.robot.joint_limits.of_joint(j % JOINTS_PER_LEG)
     }
 
-    /// Pose of the contact sphere of link `link` in its frame, and its radius: the foot on a
-    /// shank, the knee on a thigh (where the reduced backend collides them).
+    /// Centre (in its frame) and radius of the contact sphere the reduced backend collides
+    /// on link `link`: the foot on a shank, the knee on a thigh.
     fn contact_sphere(&self, link: usize) -> Option<(Vector3<f64>, f64)> {
-        let r = &self.cfg.robot;
-        let leg = (link - 1) / JOINTS_PER_LEG;
-        if !self.cfg.contact.leg_collides[leg] {
-            return None;
-        }
-        match (link - 1) % JOINTS_PER_LEG {
-            1 => Some((
-                Vector3::new(r.thigh_length_m, 0.0, 0.0),
-                r.link_width_m / 2.0,
-            )),
-            2 => Some((Vector3::new(r.shank_length_m, 0.0, 0.0), r.foot_radius_m)),
-            _ => None,
-        }
+        self.spheres
+            .iter()
+            .find(|p| p.link == link && p.enabled)
+            .map(|p| (p.centre_in_link, p.radius_m))
     }
 
     fn link_length_m(&self, link: usize) -> f64 {

@@ -15,6 +15,7 @@ use tripod_env::{TripodEnv, NUM_JOINTS};
 
 use crate::config::parse;
 use crate::error::{exc, guard, raise, to_py};
+use crate::vec_env::ground_truth_dict;
 
 /// One env stepped by an outside engine.
 #[pyclass(module = "tripod_gym._native", name = "NativeCoSimEnv")]
@@ -123,7 +124,8 @@ impl NativeCoSimEnv {
 
     /// Starts an episode; returns `(observation, the episode's config TOML (randomisation
     /// applied), motor strength factor, latency in physics steps, initial state)`; the state
-    /// as `ground_truth` gives it, for the engine to start from.
+    /// as `ground_truth` gives it plus the platform's linear velocity, for the engine to start
+    /// from.
     #[allow(clippy::type_complexity)]
     fn reset<'py>(
         &self,
@@ -145,17 +147,11 @@ impl NativeCoSimEnv {
                 .map_err(|e| to_py(py, e))?;
             let p = inner.env.episode_params();
             let s = inner.env.state().expect("a reset builds the world");
-            let d = PyDict::new(py);
-            let t = s.world_from_base.translation.vector;
-            let q = s.world_from_base.rotation.coords;
-            d.set_item("base_pos_in_world_m", [t.x, t.y, t.z])?;
-            d.set_item("base_quat_in_world_wxyz", [q.w, q.x, q.y, q.z])?;
+            let d = ground_truth_dict(py, s)?;
             d.set_item(
                 "base_linvel_in_world_m_per_s",
                 s.base_linvel_in_world_m_per_s.as_slice().to_vec(),
             )?;
-            d.set_item("joint_pos_rad", s.joint_pos_rad.to_vec())?;
-            d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
             Ok((
                 PyArray1::from_slice(py, &inner.obs),
                 p.config.to_toml_string(),

@@ -317,15 +317,7 @@ impl NativeVecEnv {
         let Some(s) = inner.vec.env(env).state() else {
             return Ok(None);
         };
-        let d = pyo3::types::PyDict::new(py);
-        let t = s.world_from_base.translation.vector;
-        let q = s.world_from_base.rotation.coords; // x, y, z, w
-        d.set_item("base_pos_in_world_m", [t.x, t.y, t.z])?;
-        d.set_item("base_quat_in_world_wxyz", [q.w, q.x, q.y, q.z])?;
-        d.set_item("joint_pos_rad", s.joint_pos_rad.to_vec())?;
-        d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
-        d.set_item("time_secs", s.time_secs)?;
-        Ok(Some(d))
+        Ok(Some(ground_truth_dict(py, s)?))
     }
 
     /// Starts recording every reset and step to MCAP at `path` (a file; with `shard=True` a
@@ -451,6 +443,23 @@ impl NativeVecEnv {
             Ok(())
         })
     }
+}
+
+/// The state as `ground_truth` gives it: platform pose (position, quaternion wxyz), joint
+/// angles and rates, time.
+pub(crate) fn ground_truth_dict<'py>(
+    py: Python<'py>,
+    s: &tripod_env::physics::RobotState,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let d = pyo3::types::PyDict::new(py);
+    let t = s.world_from_base.translation.vector;
+    let q = s.world_from_base.rotation.coords; // x, y, z, w
+    d.set_item("base_pos_in_world_m", [t.x, t.y, t.z])?;
+    d.set_item("base_quat_in_world_wxyz", [q.w, q.x, q.y, q.z])?;
+    d.set_item("joint_pos_rad", s.joint_pos_rad.to_vec())?;
+    d.set_item("joint_vel_rad_per_s", s.joint_vel_rad_per_s.to_vec())?;
+    d.set_item("time_secs", s.time_secs)?;
+    Ok(d)
 }
 
 /// Env steps per second of the Rust batch alone (no Python in the loop): `num_envs` envs

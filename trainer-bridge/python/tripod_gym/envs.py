@@ -14,7 +14,7 @@ from . import _native
 from .config import Seeding, build_config, check_seed, check_task_of
 from .datasets import Recordable
 from .errors import ActionDtypeError, ActionShapeError, ConfigError, step_native
-from .render import RENDER_MODES, RenderSettings, View
+from .render import LIVE_PORT, RENDER_MODES, RenderSettings, View
 
 __all__ = ["TripodEnv", "StandEnv", "WalkEnv", "LiftLegEnv", "as_action", "info_keys"]
 
@@ -202,7 +202,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         height: int = 240,
         camera_name: str = "track",
         live_host: str = "127.0.0.1",
-        live_port: int = 8765,
+        live_port: int = LIVE_PORT,
         **kwargs: Any,
     ) -> None:
         self._render_settings = RenderSettings.of(render_mode, width, height, camera_name,

@@ -39,7 +39,7 @@ from . import _native
 from .config import build_config
 from .envs import control_fps, info_keys
 from .errors import ConfigError
-from .render import _import_mujoco
+from .render import _import_mujoco, scene_model
 
 __all__ = ["SERVOS", "MujocoTripodEnv"]
 
@@ -74,9 +74,7 @@ class MujocoTripodEnv:
 
     def _build(self, episode_toml: str, strength: float, latency_steps: int) -> None:
         mj = self.mujoco
-        files = _native.model_files(episode_toml, "mjcf")
-        model = mj.MjModel.from_xml_string(files["scene.xml"],
-                                           {"tripod.xml": files["tripod.xml"].encode()})
+        model = scene_model(mj, episode_toml)
         if self.servo == "mjcf":
             # The episode's motor strength scales the servo's torque, as in the motor model.
             model.actuator_gainprm[:, 0] *= strength

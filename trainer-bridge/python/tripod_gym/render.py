@@ -29,12 +29,13 @@ import dataclasses
 import os
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import _native
+from .config import check_count
 from .errors import ConfigError
 
 __all__ = ["CAMERAS", "RENDER_MODES", "MujocoRenderer", "RenderSettings", "View"]
@@ -66,9 +67,8 @@ class RenderSettings:
            live_port: int = LIVE_PORT, modes: tuple[str, ...] = RENDER_MODES) -> "RenderSettings":
         if mode is not None and mode not in modes:
             raise ConfigError(f"render_mode {mode!r} is not supported: one of {[None, *modes]}")
-        for name, value in (("width", width), ("height", height)):
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ConfigError(f"render {name} must be a positive integer, got {value!r}")
+        check_count(width, "width")
+        check_count(height, "height")
         if not isinstance(camera_name, str):
             raise ConfigError(f"camera_name must be a string, got {camera_name!r}")
         if (not isinstance(live_port, (int, np.integer)) or isinstance(live_port, bool)
@@ -173,6 +173,14 @@ def _headless_gl(mujoco: Any) -> None:
             f"Python ({e})") from e
 
 
+def scene_model(mujoco: Any, config_toml: str) -> Any:
+    """MuJoCo's model of the exported ``scene.xml`` (the robot of ``config_toml`` on a
+    floor), compiled in memory."""
+    files = _native.model_files(config_toml, "mjcf")
+    return mujoco.MjModel.from_xml_string(files["scene.xml"],
+                                          {"tripod.xml": files["tripod.xml"].encode()})
+
+
 class MujocoRenderer:
     """Draws states of the robot of ``config_toml`` (an env's ``config_toml``).
 
@@ -183,14 +191,11 @@ class MujocoRenderer:
     def __init__(self, config_toml: str, *, width: int = 320, height: int = 240,
                  camera_name: str = "track", distance_m: float = 1.3,
                  azimuth_deg: float = 135.0, elevation_deg: float = -25.0) -> None:
-        for name, value in (("width", width), ("height", height)):
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ConfigError(f"render {name} must be a positive integer, got {value!r}")
+        check_count(width, "width")
+        check_count(height, "height")
         mujoco = _import_mujoco()
         self._mj = mujoco
-        files = _native.model_files(config_toml, "mjcf")
-        model = mujoco.MjModel.from_xml_string(
-            files["scene.xml"], {"tripod.xml": files["tripod.xml"].encode()})
+        model = scene_model(mujoco, config_toml)
         if camera_name not in CAMERAS and mujoco.mj_name2id(
                 model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
             names = [model.camera(i).name for i in range(model.ncam)]
@@ -252,16 +257,3 @@ class MujocoRenderer:
         renderer, self._renderer = self._renderer, None
         if renderer is not None:
             renderer.close()
-
-
-def tile(frames: Sequence[NDArray[np.uint8]]) -> NDArray[np.uint8]:
-    """Frames side by side in a near-square grid (SB3's ``VecEnv.render`` layout)."""
-    n = len(frames)
-    cols = int(np.ceil(np.sqrt(n)))
-    rows = int(np.ceil(n / cols))
-    h, w, c = frames[0].shape
-    out = np.zeros((rows * h, cols * w, c), np.uint8)
-    for i, f in enumerate(frames):
-        r, k = divmod(i, cols)
-        out[r * h:(r + 1) * h, k * w:(k + 1) * w] = f
-    return out

@@ -32,6 +32,7 @@ import numpy as np
 from . import _args
 from .envs import TripodEnv
 from .config import TASKS
+from .mujoco_engine import SERVOS, MujocoTripodEnv
 from .policies import Policy, load
 
 #: The engines ``--engines`` takes.
@@ -40,8 +41,6 @@ ENGINES = ("reduced", "rapier", "mujoco")
 
 def _make(engine: str, task: str | None, servo: str, **config: Any) -> Any:
     if engine == "mujoco":
-        from .mujoco_engine import MujocoTripodEnv
-
         return MujocoTripodEnv(task=task, servo=servo, **config)
     return TripodEnv(task=task, sim_backend=engine, **config)
 
@@ -125,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--task", default=None, choices=TASKS, help="default: a learned policy's own, else walk")
     ap.add_argument("--engines", default="reduced,rapier",
                     help=f"comma-separated, the first the reference: {', '.join(ENGINES)} (default: reduced,rapier; mujoco needs tripod-gym[render])")
-    ap.add_argument("--servo", default="motor", choices=["motor", "mjcf"],
+    ap.add_argument("--servo", default="motor", choices=list(SERVOS),
                     help="MuJoCo's servo: the motor model at every physics step (default), or the MJCF's linear position actuators")
     ap.add_argument("--episodes", type=_args.count, default=4)
     ap.add_argument("--seed", type=_args.seed, default=0)

@@ -62,12 +62,44 @@ const PENETRATION_SLOP_M: f64 = 1e-5;
 const IMPACT_SPEED_M_PER_S: f64 = 0.01;
 
 /// Where each contact point sits.
-#[derive(Clone, Copy, Debug)]
-struct PointSpec {
-    link: usize,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointSpec {
+    /// The link it is on ([`crate::robot::LINK_NAMES`] order).
+    pub link: usize,
     /// Sphere centre in the link frame (unused for the platform rim).
-    centre_in_link: Vector3<f64>,
-    radius_m: f64,
+    pub centre_in_link: Vector3<f64>,
+    /// Sphere radius, m.
+    pub radius_m: f64,
+    /// Whether it collides (a leg can be set not to: `contact.leg_collides`).
+    pub enabled: bool,
+}
+
+/// The leg spheres the reduced backend collides with the ground for `params`: the three
+/// feet (on the shanks' tips), then the three knees (on the thighs' tips). The platform rim
+/// is the one other contact point.
+pub fn leg_contact_spheres(params: &PhysicsParams) -> [PointSpec; 2 * NUM_LEGS] {
+    let cfg = params.model.config();
+    std::array::from_fn(|k| {
+        let (leg, knee) = (k % NUM_LEGS, k >= NUM_LEGS);
+        PointSpec {
+            link: if knee { 2 + 3 * leg } else { 3 + 3 * leg },
+            centre_in_link: Vector3::new(
+                if knee {
+                    cfg.thigh_length_m
+                } else {
+                    cfg.shank_length_m
+                },
+                0.0,
+                0.0,
+            ),
+            radius_m: if knee {
+                cfg.link_width_m / 2.0
+            } else {
+                cfg.foot_radius_m
+            },
+            enabled: params.contact.leg_collides[leg],
+        }
+    })
 }
 
 /// The kinematic tree the reduced backend simulates for `params`: the link inertias of
@@ -157,7 +189,6 @@ pub struct ReducedBackend {
     restitution: f64,
     limits: [[f64; 2]; NUM_JOINTS],
     points: [PointSpec; NUM_POINTS],
-    point_enabled: [bool; NUM_POINTS],
     platform_radius_m: f64,
     platform_half_thickness_m: f64,
     hip_length_m: f64,
@@ -179,22 +210,9 @@ impl ReducedBackend {
             link: 0,
             centre_in_link: Vector3::zeros(),
             radius_m: 0.0,
+            enabled: true,
         }; NUM_POINTS];
-        let mut point_enabled = [true; NUM_POINTS];
-        for leg in 0..NUM_LEGS {
-            points[leg] = PointSpec {
-                link: 3 + 3 * leg,
-                centre_in_link: Vector3::new(cfg.shank_length_m, 0.0, 0.0),
-                radius_m: cfg.foot_radius_m,
-            };
-            points[NUM_LEGS + leg] = PointSpec {
-                link: 2 + 3 * leg,
-                centre_in_link: Vector3::new(cfg.thigh_length_m, 0.0, 0.0),
-                radius_m: cfg.link_width_m / 2.0,
-            };
-            point_enabled[leg] = params.contact.leg_collides[leg];
-            point_enabled[NUM_LEGS + leg] = params.contact.leg_collides[leg];
-        }
+        points[..2 * NUM_LEGS].copy_from_slice(&leg_contact_spheres(params));
         let limits = std::array::from_fn(|j| cfg.joint_limits.of_joint(j % JOINTS_PER_LEG));
         let base_rot = init.world_from_base.rotation;
         let mut v = VecV::zeros();
@@ -224,7 +242,6 @@ impl ReducedBackend {
             restitution: params.contact.restitution,
             limits,
             points,
-            point_enabled,
             platform_radius_m: cfg.platform_radius_m,
             platform_half_thickness_m: cfg.platform_thickness_m / 2.0,
             hip_length_m: cfg.hip_length_m,
@@ -453,7 +470,7 @@ impl ReducedBackend {
         let row_axis = &mut work.row_axis;
         let mut n = 0;
         for p in 0..NUM_POINTS {
-            if !self.point_enabled[p] {
+            if !self.points[p].enabled {
                 continue;
             }
             let spec = self.points[p];
