@@ -4,7 +4,10 @@
 //! control / 500 Hz physics) on each physics backend and a 64-env batch step on 1 and 2
 //! threads; a summary at the end prints, per backend and workload (the standing hold with
 //! zero actions; on the reduced backend also exploratory, seeded random actions in
-//! [-0.5, 0.5] new at every step), the medians as CPU time per physics step, env steps/s,
+//! [-0.5, 0.5] new at every step, and walking: the shift-and-lift scripted gait in the loop,
+//! every env stepping 6 cm per cycle, its own time not counted; with
+//! `TRIPOD_POLICY=RUN/policy.onnx` also that learned walk on the config it was trained with),
+//! the medians as CPU time per physics step, env steps/s,
 //! sim-seconds per CPU-second and the 1 -> 2 thread ratio, and the reduced-to-rapier speed
 //! ratio. The summary times 1 and 2 threads back to back in each of
 //! 7 rounds and takes the median of the rounds' ratios: a noisy host then slows both sides
@@ -21,7 +24,8 @@
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use tripod_env::{AutoresetMode, Backend, EnvConfig, Seeds, TripodEnv, VecEnv};
+use tripod_env::{AutoresetMode, Backend, EnvConfig, Seeds, TripodEnv, VecEnv, NUM_JOINTS};
+use tripod_policies::{OnnxModel, PolicyBatch, PolicySpec};
 
 const BACKENDS: [Backend; 2] = [Backend::Reduced, Backend::Rapier];
 
@@ -82,14 +86,8 @@ fn median(mut xs: Vec<f64>) -> f64 {
 }
 
 /// A 64-env batch on `threads` threads, reset and warmed up.
-fn batch_env(backend: Backend, threads: usize) -> VecEnv {
-    let mut v = VecEnv::new(
-        config(backend),
-        NUM_ENVS,
-        Some(threads),
-        AutoresetMode::NextStep,
-    )
-    .unwrap();
+fn batch_env(cfg: EnvConfig, threads: usize) -> VecEnv {
+    let mut v = VecEnv::new(cfg, NUM_ENVS, Some(threads), AutoresetMode::NextStep).unwrap();
     v.reset(Seeds::Base(0)).unwrap();
     let actions = vec![0.0f32; NUM_ENVS * 9];
     for _ in 0..5 {
@@ -106,6 +104,91 @@ enum Workload {
     /// Exploratory: seeded uniform random actions in [-0.5, 0.5] (targets nominal +- 0.3
     /// rad), new at every step, as early training and dataset generation drive the joints.
     Exploratory,
+    /// Walking: the shift-and-lift scripted gait in the loop (closed-form IK, position
+    /// targets), every env on its configured 6 cm step: swings, touchdowns and two-leg stance
+    /// as a walking policy makes them.
+    Walk,
+    /// A learned walk: the policy file `TRIPOD_POLICY` names (e.g. the main job's
+    /// `RUN/policy.onnx`) on the env config it was trained with; only when set.
+    LearnedWalk,
+}
+
+/// The learned policy `TRIPOD_POLICY` names, if set.
+fn learned_policy() -> Option<OnnxModel> {
+    let path = std::env::var_os("TRIPOD_POLICY")?;
+    Some(OnnxModel::load(&path).unwrap_or_else(|e| panic!("TRIPOD_POLICY: {e}")))
+}
+
+/// The env config `workload` runs on.
+fn workload_config(workload: Workload, backend: Backend) -> EnvConfig {
+    match workload {
+        Workload::LearnedWalk => {
+            let mut cfg = learned_policy()
+                .expect("TRIPOD_POLICY")
+                .env_config()
+                .clone();
+            cfg.sim.backend = backend;
+            cfg
+        }
+        _ => config(backend),
+    }
+}
+
+/// What a timed round steps: fixed action batches, or a policy answering each observation.
+enum Driver {
+    Fixed(Vec<Vec<f32>>),
+    Policy {
+        policy: Box<PolicyBatch>,
+        actions: Vec<f32>,
+        steps: usize,
+    },
+}
+
+impl Driver {
+    fn new(workload: Workload, cfg: &EnvConfig, steps: usize) -> Self {
+        let policy = match workload {
+            Workload::Walk => {
+                let spec: PolicySpec = "shift-and-lift".parse().unwrap();
+                PolicyBatch::new(&spec, cfg, NUM_ENVS, 0).unwrap()
+            }
+            Workload::LearnedWalk => {
+                PolicyBatch::learned(&learned_policy().unwrap(), cfg, NUM_ENVS).unwrap()
+            }
+            _ => return Driver::Fixed(action_batches(workload, steps)),
+        };
+        Driver::Policy {
+            policy: Box::new(policy),
+            actions: vec![0.0; NUM_ENVS * NUM_JOINTS],
+            steps,
+        }
+    }
+
+    /// Seconds per batch step of `v` over one round; a policy's own time is not counted.
+    fn time_steps(&mut self, v: &mut VecEnv) -> f64 {
+        match self {
+            Driver::Fixed(actions) => time_steps(v, actions),
+            Driver::Policy {
+                policy,
+                actions,
+                steps,
+            } => {
+                let mut secs = 0.0;
+                for _ in 0..*steps {
+                    let b = v.buffers();
+                    for (i, reset) in b.reset_in_step.iter().enumerate() {
+                        if *reset {
+                            policy.reset(i);
+                        }
+                    }
+                    policy.act(&b.observations, actions).unwrap();
+                    let t = Instant::now();
+                    v.step(actions).unwrap();
+                    secs += t.elapsed().as_secs_f64();
+                }
+                secs / *steps as f64
+            }
+        }
+    }
 }
 
 /// `steps` batches of actions for `workload` (the same sequence in every round).
@@ -118,6 +201,9 @@ fn action_batches(workload: Workload, steps: usize) -> Vec<Vec<f32>> {
                 .map(|_| match workload {
                     Workload::Hold => 0.0,
                     Workload::Exploratory => rng.random_range(-0.5..0.5),
+                    Workload::Walk | Workload::LearnedWalk => {
+                        unreachable!("a policy drives the walks (Driver::Policy)")
+                    }
                 })
                 .collect()
         })
@@ -210,7 +296,8 @@ fn summary(_: &mut Criterion) {
     let physics_per_control = cfg.sim.control_decimation as f64;
     println!(
         "\n== tripod-env speed summary (64 envs; the hold (zero actions) and, on the reduced \
-         backend, exploratory actions; medians of 7 rounds, each round timing 1 and 2 threads \
+         backend, exploratory actions and walking (the scripted gait; a learned walk with \
+         TRIPOD_POLICY=file.onnx); medians of 7 rounds, each round timing 1 and 2 threads \
          back to back) =="
     );
     // The machine's own two-thread ceiling, measured in the same interleaved way.
@@ -224,24 +311,32 @@ fn summary(_: &mut Criterion) {
          2 threads than on 1 (2.00 on two idle cores)"
     );
     let mut per_physics = Vec::new();
-    let runs = [
+    let mut runs = vec![
         (Backend::Reduced, Workload::Hold),
         (Backend::Reduced, Workload::Exploratory),
-        (Backend::Rapier, Workload::Hold),
+        (Backend::Reduced, Workload::Walk),
     ];
+    if learned_policy().is_some() {
+        runs.push((Backend::Reduced, Workload::LearnedWalk));
+    }
+    runs.push((Backend::Rapier, Workload::Hold));
     let mut hold_us = 0.0;
     for (backend, workload) in runs {
         let steps = match backend {
             Backend::Reduced => 100,
             Backend::Rapier => 20,
         };
-        let actions = action_batches(workload, steps);
-        let (mut single, mut dual) = (batch_env(backend, 1), batch_env(backend, 2));
+        let cfg = workload_config(workload, backend);
+        let (mut single, mut dual) = (batch_env(cfg.clone(), 1), batch_env(cfg.clone(), 2));
+        let (mut drive_single, mut drive_dual) = (
+            Driver::new(workload, &cfg, steps),
+            Driver::new(workload, &cfg, steps),
+        );
         let mut by_hand = hand_split_envs(backend);
         let (mut ones, mut twos, mut ratios, mut hand) = (vec![], vec![], vec![], vec![]);
         for _ in 0..7 {
-            let one = time_steps(&mut single, &actions);
-            let two = time_steps(&mut dual, &actions);
+            let one = drive_single.time_steps(&mut single);
+            let two = drive_dual.time_steps(&mut dual);
             ones.push(one);
             twos.push(two);
             ratios.push(one / two);
@@ -259,8 +354,8 @@ fn summary(_: &mut Criterion) {
         );
         match (backend, workload) {
             (Backend::Reduced, Workload::Hold) => hold_us = us,
-            (Backend::Reduced, Workload::Exploratory) => println!(
-                "  exploratory / hold, per physics step: {:.2}x (a profile: README, \"Measured\")",
+            (Backend::Reduced, _) => println!(
+                "  {workload:?} / hold, per physics step: {:.2}x (a profile: README, \"Measured\")",
                 us / hold_us
             ),
             _ => {}

@@ -1,7 +1,7 @@
 """``python -m tripod_gym bench``: env steps per second of the Rust batch alone and through
 each Python API (gymnasium VectorEnv, SB3 VecEnv, and gymnasium's SyncVectorEnv over the
 single env for reference), at several env counts, under a workload (``--workload``: small
-constant actions, the hold, or exploratory random actions). Medians of repeated timings; the machine's
+constant actions, the hold, exploratory random actions, or a scripted walk). Medians of repeated timings; the machine's
 load shows in the spread, so compare ratios measured in the same run."""
 
 from __future__ import annotations
@@ -30,12 +30,39 @@ WORKLOADS = {
     "hold": "zero actions: the standing hold",
     "exploratory": "seeded uniform random actions in [-0.5, 0.5] (targets nominal +- 0.3 "
                    "rad), new at every step (a cycle of 64 batches)",
+    "walk": "the shift-and-lift gait's actions, recorded in closed loop over one episode "
+            "(1,000 steps) from the timed envs' reset seed and replayed: a walk at each env's "
+            "command (the gait's own time not counted)",
 }
 
 
-def workload_actions(workload: str, num_envs: int) -> np.ndarray:
+def walk_actions(config_toml: str, num_envs: int, steps: int = 1000,
+                 threads: int | None = None) -> np.ndarray:
+    """The shift-and-lift gait's actions ``(steps, num_envs, 9)`` on `num_envs` envs reset
+    from seed 0: the gait is open loop but for the command it reads at each cycle, so envs
+    reset alike and replaying these batches walk the same walk."""
+    from . import policies
+    from .vector import TripodVectorEnv
+
+    policy = policies.load("shift-and-lift", config=config_toml, num_envs=num_envs)
+    venv = TripodVectorEnv(num_envs, config=config_toml, num_threads=threads)
+    try:
+        obs, _ = venv.reset(seed=0)
+        out = np.empty((steps, num_envs, 9), np.float32)
+        for k in range(steps):
+            out[k] = policy.act(obs)
+            obs, _, terminated, truncated, _ = venv.step(out[k])
+            for i in np.flatnonzero(terminated | truncated):
+                policy.reset(int(i))
+    finally:
+        venv.close()
+    return out
+
+
+def workload_actions(workload: str, num_envs: int, config_toml: str | None = None,
+                     threads: int | None = None) -> np.ndarray:
     """The action batches of `workload`, ``(cycle, num_envs, 9)`` float32: step k of every
-    API takes batch ``k % cycle``."""
+    API takes batch ``k % cycle``. `config_toml` is the env's (the walk records in it)."""
     rng = np.random.default_rng(0)
     if workload == "hold":
         return np.zeros((1, num_envs, 9), np.float32)
@@ -43,6 +70,8 @@ def workload_actions(workload: str, num_envs: int) -> np.ndarray:
         return (0.3 * rng.uniform(-1, 1, (1, num_envs, 9))).astype(np.float32)
     if workload == "exploratory":
         return rng.uniform(-0.5, 0.5, (64, num_envs, 9)).astype(np.float32)
+    if workload == "walk":
+        return walk_actions(config_toml or build_config("walk"), num_envs, threads=threads)
     raise ValueError(f"workload {workload!r}: one of {list(WORKLOADS)}")
 
 
@@ -76,7 +105,7 @@ def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
     rows = []
     for n in env_counts:
         # The same actions everywhere, so every API simulates the same thing.
-        actions = workload_actions(workload, n)
+        actions = workload_actions(workload, n, cfg, threads)
         # Size each timing to about `seconds` from a quick probe of the Rust batch.
         probe = _native.bench_batch(cfg, actions, 3, threads)
         steps = max(3, int(seconds * probe / n))
