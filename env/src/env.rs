@@ -12,7 +12,9 @@ use crate::config::{ActionBounds, EnvConfig};
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, Motor, MotorCommand};
 use crate::observation::{build_observation, ObservationLayout};
-use crate::physics::{self, InitialState, JointDrive, PhysicsBackend, RobotState, StateDetail};
+use crate::physics::{
+    self, Backend, InitialState, JointDrive, PhysicsBackend, RobotState, StateDetail,
+};
 use crate::randomization::Perturbation;
 use crate::robot::{RobotModel, JOINT_NAMES, NUM_JOINTS};
 use crate::sensors::{read_sensors, SensorReadings};
@@ -94,7 +96,7 @@ pub fn checked_action(
 /// applied (the config itself when randomisation is off).
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeParams {
-    /// The config with masses, friction and restitution as sampled.
+    /// The config with masses, friction, restitution and backend as sampled.
     pub config: EnvConfig,
     /// Motor torque factor.
     pub motor_strength_scale: f64,
@@ -132,6 +134,9 @@ impl EpisodeParams {
         robot.platform.com_in_link_m[1] += p.platform_com_offset_m[1];
         config.contact.friction_coefficient = p.friction_coefficient;
         config.contact.restitution = p.restitution;
+        if p.on_rapier {
+            config.sim.backend = Backend::Rapier;
+        }
         Self {
             config,
             motor_strength_scale: p.motor_strength_scale,
@@ -847,6 +852,21 @@ impl TripodEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rapier_episode_runs_on_rapier() {
+        let mut cfg = EnvConfig::default();
+        cfg.randomization.enabled = true;
+        cfg.randomization.rapier_episode_share = 1.0;
+        let mut env = TripodEnv::new(cfg.clone()).unwrap();
+        let mut obs = vec![0.0; env.observation_dim()];
+        env.reset(Some(1), &mut obs).unwrap();
+        assert_eq!(env.episode_params().config.sim.backend, Backend::Rapier);
+        cfg.randomization.rapier_episode_share = 0.0;
+        let mut env = TripodEnv::new(cfg).unwrap();
+        env.reset(Some(1), &mut obs).unwrap();
+        assert_eq!(env.episode_params().config.sim.backend, Backend::Reduced);
+    }
 
     /// An external engine that reports exactly what this env's backend simulated gets the
     /// same observation, reward terms and episode end: the co-simulation path scores with

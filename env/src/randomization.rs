@@ -33,6 +33,10 @@ pub struct RandomizationConfig {
     pub push_interval_secs: f64,
     /// Largest horizontal velocity change of a push, m/s (default: 0.3).
     pub push_velocity_m_per_s: f64,
+    /// Share of episodes simulated by the rapier backend instead of `sim.backend`, 0 to 1:
+    /// sim-to-sim randomisation, so that a policy does not learn one engine's contact model
+    /// (a rapier step costs ~14x a reduced one) (default: 0).
+    pub rapier_episode_share: f64,
 }
 
 impl Default for RandomizationConfig {
@@ -48,6 +52,7 @@ impl Default for RandomizationConfig {
             sensor_noise_scale: [0.5, 2.0],
             push_interval_secs: 4.0,
             push_velocity_m_per_s: 0.3,
+            rapier_episode_share: 0.0,
         }
     }
 }
@@ -92,7 +97,14 @@ impl RandomizationConfig {
             100.0,
         )?;
         validate::non_negative(prefix, "push_interval_secs", self.push_interval_secs)?;
-        validate::non_negative(prefix, "push_velocity_m_per_s", self.push_velocity_m_per_s)
+        validate::non_negative(prefix, "push_velocity_m_per_s", self.push_velocity_m_per_s)?;
+        validate::in_range(
+            prefix,
+            "rapier_episode_share",
+            self.rapier_episode_share,
+            0.0,
+            1.0,
+        )
     }
 }
 
@@ -113,6 +125,8 @@ pub struct Perturbation {
     pub latency_steps: usize,
     /// Factor on every sensor noise std.
     pub sensor_noise_scale: f64,
+    /// The episode runs on the rapier backend ([`RandomizationConfig::rapier_episode_share`]).
+    pub on_rapier: bool,
 }
 
 fn uniform<R: Rng>(rng: &mut R, r: [f64; 2]) -> f64 {
@@ -141,6 +155,48 @@ impl RandomizationConfig {
             motor_strength_scale: uniform(rng, self.motor_strength_scale),
             latency_steps: rng.random_range(self.latency_steps[0]..=self.latency_steps[1]),
             sensor_noise_scale: uniform(rng, self.sensor_noise_scale),
+            // Drawn last, and only when asked for: the other draws stay what they were.
+            on_rapier: self.rapier_episode_share > 0.0
+                && rng.random::<f64>() < self.rapier_episode_share,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    #[test]
+    fn a_share_of_episodes_runs_on_rapier_and_the_other_draws_keep_their_values() {
+        let mut cfg = RandomizationConfig {
+            enabled: true,
+            ..RandomizationConfig::default()
+        };
+        let mut plain = ChaCha8Rng::seed_from_u64(3);
+        let without: Vec<_> = (0..400).map(|_| cfg.sample(&mut plain).unwrap()).collect();
+        assert!(without.iter().all(|p| !p.on_rapier));
+        cfg.rapier_episode_share = 0.25;
+        let mut mixed = ChaCha8Rng::seed_from_u64(3);
+        let first = cfg.sample(&mut mixed).unwrap();
+        // The share's draw comes last: an episode's other parameters do not move.
+        assert_eq!(
+            Perturbation {
+                on_rapier: false,
+                ..first
+            },
+            without[0]
+        );
+        let on = (1..400)
+            .filter(|_| cfg.sample(&mut mixed).unwrap().on_rapier)
+            .count();
+        assert!(
+            (60..140).contains(&on),
+            "{on} of 399 on rapier at a share of 0.25"
+        );
+        cfg.rapier_episode_share = 1.5;
+        assert!(cfg.validate("randomization").is_err());
     }
 }

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -148,3 +149,38 @@ def test_bench_command_prints_every_api() -> None:
     for r in rows:
         assert float(r[1].replace(",", "")) > 0  # Rust batch steps/s
         assert "%" in r[2] and "%" in r[3]       # both Python APIs, as a ratio to Rust
+
+
+def test_every_evaluation_of_the_learning_curve_plays_the_same_episodes(tmp_path) -> None:
+    """The training's evaluation callback reseeds its env: the same policy scores the same at
+    every evaluation (SB3's own callback draws new commands each time); the first is at step
+    0."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.logger import configure
+
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import _fixed_set_eval
+
+    def returns(callback_class: Any, **kwargs: Any) -> np.ndarray:
+        short = dict(task_max_episode_steps=20)
+        model = PPO("MlpPolicy", TripodVecEnv(2, task="walk", **short), seed=0, device="cpu",
+                    n_steps=8, batch_size=16)
+        model.set_logger(configure(None, []))
+        cb = callback_class(TripodVecEnv(2, task="walk", **short), n_eval_episodes=2,
+                            eval_freq=1, verbose=0, log_path=str(tmp_path), **kwargs)
+        cb.init_callback(model)
+        cb.on_training_start({}, {})
+        at_start = len(cb.evaluations_results)
+        for _ in range(3 - at_start):
+            cb.n_calls += 1
+            cb._on_step()
+        return np.array(cb.evaluations_results), at_start
+
+    fixed, at_start = returns(_fixed_set_eval(EvalCallback), eval_seed=7)
+    assert fixed.shape == (3, 2) and at_start == 1  # the curve starts at the untrained policy
+    np.testing.assert_array_equal(fixed[0], fixed[1])
+    np.testing.assert_array_equal(fixed[0], fixed[2])
+    drawn, at_start = returns(EvalCallback)
+    assert at_start == 0
+    assert not np.array_equal(drawn[0], drawn[1])

@@ -99,6 +99,31 @@ def plot_learning_curve(run: Path, title: str) -> Path:
     return out
 
 
+def _fixed_set_eval(base: Any) -> Any:
+    """SB3's EvalCallback (`base`, imported lazily) made to play the same episodes at every
+    evaluation: its env is reseeded first, so every point of the learning curve has the same
+    seeds, commands and randomisation and the curve compares policies, not draws (4 episodes
+    of commands drawn anew each time varied by +-300 on their own). The first evaluation is
+    of the untrained policy, at step 0: where the curve starts."""
+
+    class FixedSetEval(base):  # type: ignore[misc,valid-type]
+        def __init__(self, eval_env: Any, *, eval_seed: int, **kwargs: Any) -> None:
+            super().__init__(eval_env, **kwargs)
+            self.eval_seed = eval_seed
+
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            if self.eval_freq > 0:
+                self._on_step()  # n_calls is 0: an evaluation
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(self.eval_seed)
+            return bool(super()._on_step())
+
+    return FixedSetEval
+
+
 def train(args: argparse.Namespace) -> Path:
     import torch
     import yaml
@@ -148,7 +173,6 @@ def train(args: argparse.Namespace) -> Path:
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,
                                 **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
     train_env.seed(args.seed)
-    eval_env.seed(args.seed + 10_000)
 
     cls = {"ppo": PPO, "sac": SAC}[args.algo]
     policy_class: Any = policy
@@ -165,8 +189,10 @@ def train(args: argparse.Namespace) -> Path:
                 tensorboard_log=str(run / "tensorboard"), **hp)
     eval_every = max(1, args.eval_every // n_envs)
     callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
-                     log_path=str(run / "eval"), best_model_save_path=str(run), verbose=0),
+        _fixed_set_eval(EvalCallback)(eval_env, eval_seed=args.seed + 10_000,
+                                      n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
+                                      log_path=str(run / "eval"), best_model_save_path=str(run),
+                                      verbose=0),
         CheckpointCallback(save_freq=max(1, args.checkpoint_every // n_envs),
                            save_path=str(run / "checkpoints"), name_prefix="model",
                            save_vecnormalize=True),
