@@ -128,6 +128,8 @@ fn workload_config(workload: Workload, backend: Backend) -> EnvConfig {
                 .env_config()
                 .clone();
             cfg.sim.backend = backend;
+            // Every episode on `backend`: no sim-to-sim share of a training config.
+            cfg.randomization.rapier_episode_share = 0.0;
             cfg
         }
         _ => config(backend),

@@ -33,9 +33,9 @@ pub struct RandomizationConfig {
     pub push_interval_secs: f64,
     /// Largest horizontal velocity change of a push, m/s (default: 0.3).
     pub push_velocity_m_per_s: f64,
-    /// Share of episodes simulated by the rapier backend instead of `sim.backend`, 0 to 1:
-    /// sim-to-sim randomisation, so that a policy does not learn one engine's contact model
-    /// (a rapier step costs ~14x a reduced one) (default: 0).
+    /// Share of episodes simulated by the rapier backend instead of `sim.backend`, 0 to 1,
+    /// with `enabled` only: sim-to-sim randomisation, so that a policy does not learn one
+    /// engine's contact model (a rapier step costs ~14x a reduced one) (default: 0).
     pub rapier_episode_share: f64,
 }
 
@@ -155,7 +155,9 @@ impl RandomizationConfig {
             motor_strength_scale: uniform(rng, self.motor_strength_scale),
             latency_steps: rng.random_range(self.latency_steps[0]..=self.latency_steps[1]),
             sensor_noise_scale: uniform(rng, self.sensor_noise_scale),
-            // Drawn last, and only when asked for: the other draws stay what they were.
+            // Drawn last, and only when asked for: a share of 0 changes no draw, and with a
+            // share the episode's other parameters keep their values (what is drawn after
+            // the perturbation, the command, noise and pushes, moves by one draw).
             on_rapier: self.rapier_episode_share > 0.0
                 && rng.random::<f64>() < self.rapier_episode_share,
         })

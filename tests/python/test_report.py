@@ -79,3 +79,20 @@ def test_robustness_overrides_change_the_run_config_and_nothing_else() -> None:
 
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         parse_set(["sim_backend"])
+
+
+def test_an_explicit_backend_runs_every_episode_on_it() -> None:
+    """A training config's sim-to-sim share puts episodes on rapier; asking for a backend
+    (the robustness checks, sim2sim) asks for it in every episode."""
+    import tomllib
+
+    from tripod_gym.config import build_config, override_config
+
+    trained = build_config("walk", randomization_enabled=True,
+                           randomization_rapier_episode_share=0.125)
+    assert tomllib.loads(trained)["randomization"]["rapier_episode_share"] == 0.125
+    for cfg in (override_config(trained, sim_backend="reduced"),
+                build_config(None, trained, sim_backend="rapier")):
+        assert tomllib.loads(cfg)["randomization"]["rapier_episode_share"] == 0.0
+    both = override_config(trained, sim_backend="reduced", randomization_rapier_episode_share=0.5)
+    assert tomllib.loads(both)["randomization"]["rapier_episode_share"] == 0.5

@@ -493,9 +493,10 @@ pub fn bench_batch(
         py.detach(|| {
             let mut vec = VecEnv::new(cfg, num_envs, Some(threads), AutoresetMode::NextStep)?;
             vec.reset(Seeds::Base(0))?;
+            // The warm-up is the cycle's first step, as in the Python APIs' timing.
             vec.step(&batches[0])?;
             let start = Instant::now();
-            for k in 0..num_steps {
+            for k in 1..=num_steps {
                 vec.step(&batches[k % cycle])?;
             }
             Ok((num_envs * num_steps) as f64 / start.elapsed().as_secs_f64())

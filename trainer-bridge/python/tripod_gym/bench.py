@@ -115,6 +115,7 @@ def bench(task: str, env_counts: list[int], seconds: float, repeats: int,
         apis["gymnasium_vector_env"] = _cycled(vec.step, actions)
         if TripodVecEnv is not None:
             sb3 = TripodVecEnv(n, task=task, num_threads=threads)
+            sb3.seed(0)  # the same reset as the others (the walk's recording)
             sb3.reset()
             apis["sb3_vec_env"] = _cycled(sb3.step, actions)
         if with_sync and n <= 64:

@@ -149,8 +149,13 @@ def build_config(
 
     `task` (``stand``, ``walk``, ``lift-leg``) sets ``task.kind`` unless a keyword does; a dict
     there is the ``[task]`` section instead.
-    Unknown keywords raise :class:`ConfigError` listing the nearest valid names.
+    Unknown keywords raise :class:`ConfigError` listing the nearest valid names. A
+    ``sim_backend`` keyword picks the engine of every episode: it sets
+    ``randomization_rapier_episode_share`` (a training config's sim-to-sim share) to 0 unless
+    that is given too.
     """
+    if kwargs.get("sim_backend") is not None:
+        kwargs.setdefault("randomization_rapier_episode_share", 0.0)
     merged: dict[str, Any] = {}
     if isinstance(task, Mapping):
         # `task={...}` is the [task] section (the keyword doubles as the task's name).

@@ -189,14 +189,15 @@ def train(args: argparse.Namespace) -> Path:
                 tensorboard_log=str(run / "tensorboard"), **hp)
     eval_every = max(1, args.eval_every // n_envs)
     callbacks = [
-        _fixed_set_eval(EvalCallback)(eval_env, eval_seed=args.seed + 10_000,
-                                      n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
-                                      log_path=str(run / "eval"), best_model_save_path=str(run),
-                                      verbose=0),
         CheckpointCallback(save_freq=max(1, args.checkpoint_every // n_envs),
                            save_path=str(run / "checkpoints"), name_prefix="model",
                            save_vecnormalize=True),
         *extra_callbacks,
+        # Last: its step-0 evaluation sees the mirror-symmetrised statistics.
+        _fixed_set_eval(EvalCallback)(eval_env, eval_seed=args.seed + 10_000,
+                                      n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
+                                      log_path=str(run / "eval"), best_model_save_path=str(run),
+                                      verbose=0),
     ]
     print(f"training {args.algo.upper()} on {env_id}: {budget:,} steps, {n_envs} envs -> {run}",
           flush=True)

@@ -32,7 +32,7 @@ tripod_gym/Walk-v0:
   # motor strength, latency 0-3 physics steps, sensor noise, pushes every ~4 s):
   # [randomization]; one episode in eight on the rapier backend (sim-to-sim randomisation:
   # rapier scored 13-20% below reduced for policies trained on reduced alone, 7-12% with it;
-  # it costs ~20% more training time). (Ending episodes on the runtime's tracking-error stop,
+  # it costs 10-20% more training time). (Ending episodes on the runtime's tracking-error stop,
   # task_max_tracking_error_rad=0.6, was measured worse: 5 of 16 episodes stopped.)
   env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
