@@ -119,14 +119,11 @@ fn learned_policy() -> Option<OnnxModel> {
     Some(OnnxModel::load(&path).unwrap_or_else(|e| panic!("TRIPOD_POLICY: {e}")))
 }
 
-/// The env config `workload` runs on.
-fn workload_config(workload: Workload, backend: Backend) -> EnvConfig {
+/// The env config `workload` runs on (`learned`: the `TRIPOD_POLICY` file, loaded once).
+fn workload_config(workload: Workload, backend: Backend, learned: Option<&OnnxModel>) -> EnvConfig {
     match workload {
         Workload::LearnedWalk => {
-            let mut cfg = learned_policy()
-                .expect("TRIPOD_POLICY")
-                .env_config()
-                .clone();
+            let mut cfg = learned.expect("TRIPOD_POLICY").env_config().clone();
             cfg.sim.backend = backend;
             // Every episode on `backend`: no sim-to-sim share of a training config.
             cfg.randomization.rapier_episode_share = 0.0;
@@ -147,14 +144,14 @@ enum Driver {
 }
 
 impl Driver {
-    fn new(workload: Workload, cfg: &EnvConfig, steps: usize) -> Self {
+    fn new(workload: Workload, cfg: &EnvConfig, steps: usize, learned: Option<&OnnxModel>) -> Self {
         let policy = match workload {
             Workload::Walk => {
                 let spec: PolicySpec = "shift-and-lift".parse().unwrap();
                 PolicyBatch::new(&spec, cfg, NUM_ENVS, 0).unwrap()
             }
             Workload::LearnedWalk => {
-                PolicyBatch::learned(&learned_policy().unwrap(), cfg, NUM_ENVS).unwrap()
+                PolicyBatch::learned(learned.expect("TRIPOD_POLICY"), cfg, NUM_ENVS).unwrap()
             }
             _ => return Driver::Fixed(action_batches(workload, steps)),
         };
@@ -293,9 +290,6 @@ fn hash_chain_secs(jobs: usize, threads: usize) -> f64 {
 }
 
 fn summary(_: &mut Criterion) {
-    let cfg = EnvConfig::default();
-    let control_dt = cfg.sim.control_dt_secs();
-    let physics_per_control = cfg.sim.control_decimation as f64;
     println!(
         "\n== tripod-env speed summary (64 envs; the hold (zero actions) and, on the reduced \
          backend, exploratory actions and walking (the scripted gait; a learned walk with \
@@ -318,7 +312,8 @@ fn summary(_: &mut Criterion) {
         (Backend::Reduced, Workload::Exploratory),
         (Backend::Reduced, Workload::Walk),
     ];
-    if learned_policy().is_some() {
+    let learned = learned_policy();
+    if learned.is_some() {
         runs.push((Backend::Reduced, Workload::LearnedWalk));
     }
     runs.push((Backend::Rapier, Workload::Hold));
@@ -328,11 +323,13 @@ fn summary(_: &mut Criterion) {
             Backend::Reduced => 100,
             Backend::Rapier => 20,
         };
-        let cfg = workload_config(workload, backend);
+        let cfg = workload_config(workload, backend, learned.as_ref());
+        let control_dt = cfg.sim.control_dt_secs();
+        let physics_per_control = cfg.sim.control_decimation as f64;
         let (mut single, mut dual) = (batch_env(cfg.clone(), 1), batch_env(cfg.clone(), 2));
         let (mut drive_single, mut drive_dual) = (
-            Driver::new(workload, &cfg, steps),
-            Driver::new(workload, &cfg, steps),
+            Driver::new(workload, &cfg, steps, learned.as_ref()),
+            Driver::new(workload, &cfg, steps, learned.as_ref()),
         );
         let mut by_hand = hand_split_envs(backend);
         let (mut ones, mut twos, mut ratios, mut hand) = (vec![], vec![], vec![], vec![]);
