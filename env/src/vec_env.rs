@@ -1,5 +1,8 @@
 //! N independent tripods stepped in parallel (rayon) into contiguous buffers.
 //!
+//! Each worker thread steps the same contiguous run of envs at every call
+//! ([`Executor::for_each_pinned`]), so an env's state stays in one core's caches.
+//!
 //! Autoreset follows gymnasium 1.x (`gymnasium.vector.AutoresetMode`):
 //! - **next-step** (default): an env whose episode ended is reset by the *next* `step`, which
 //!   ignores its action and returns the reset observation with reward 0, terminated = truncated
@@ -13,7 +16,7 @@
 //! and its world, and nothing is shared during a step, so results are bit-identical for any
 //! thread count.
 
-use rayon::prelude::*;
+use std::sync::Mutex;
 
 use crate::config::EnvConfig;
 use crate::env::{checked_action, RngState, StepOutcome, TripodEnv, INFO_DIM};
@@ -89,34 +92,73 @@ impl VecBuffers {
     }
 }
 
+/// The threads that step the batch: the calling thread and `num_threads - 1` pool workers,
+/// each on a fixed run of envs ([`Executor::for_each_pinned`]). The caller works too, so a
+/// step wakes one thread fewer, and with as many threads as cores none waits for a core
+/// while the caller sleeps. (Against a rayon parallel iterator, 1 -> 2 threads went from
+/// 1.58-1.64x to 1.67-1.87x holding: README, "Measured".)
 enum Executor {
-    Global,
+    Inline,
     Pool(rayon::ThreadPool),
 }
 
 impl Executor {
     fn new(num_threads: Option<usize>) -> Result<Self> {
-        Ok(match num_threads {
+        let n = match num_threads {
             Some(0) => return Err(Error::invalid("num_threads", 0, "must be >= 1")),
-            None => Executor::Global,
-            Some(n) => Executor::Pool(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build()
-                    .map_err(|e| Error::ThreadPool {
-                        num_threads: n,
-                        message: e.to_string(),
-                    })?,
-            ),
-        })
+            Some(n) => n,
+            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        };
+        if n == 1 {
+            return Ok(Executor::Inline);
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n - 1)
+            .build()
+            .map(Executor::Pool)
+            .map_err(|e| Error::ThreadPool {
+                num_threads: n,
+                message: e.to_string(),
+            })
     }
 
-    /// Runs `f` so that the parallel iterators inside it use this executor's threads.
-    fn run<F: FnOnce() + Send>(&self, f: F) {
+    fn num_threads(&self) -> usize {
         match self {
-            Executor::Pool(pool) => pool.install(f),
-            Executor::Global => f(),
+            Executor::Inline => 1,
+            Executor::Pool(pool) => pool.current_num_threads() + 1,
         }
+    }
+
+    /// Calls `f` on every item. The items are split into one contiguous run per thread: the
+    /// caller takes run 0 and pool worker `k` run `k + 1`, the same at every call, so an
+    /// env's state stays in one core's caches from step to step (work stealing handed each
+    /// env to whichever thread came first).
+    fn for_each_pinned<T: Send>(&self, items: Vec<T>, f: impl Fn(T) + Sync) {
+        let threads = self.num_threads().min(items.len());
+        let Executor::Pool(pool) = self else {
+            items.into_iter().for_each(f);
+            return;
+        };
+        if threads <= 1 {
+            items.into_iter().for_each(f);
+            return;
+        }
+        // Balanced: run lengths differ by at most one.
+        let (base, longer) = (items.len() / threads, items.len() % threads);
+        let mut rest = items.into_iter();
+        let runs: Vec<Mutex<Vec<T>>> = (0..threads)
+            .map(|k| Mutex::new(rest.by_ref().take(base + usize::from(k < longer)).collect()))
+            .collect();
+        let take = |k: usize| match runs.get(k).map(Mutex::lock) {
+            Some(Ok(mut run)) => std::mem::take(&mut *run),
+            // Poisoned: `f` panicked on another thread, and the scope re-raises that.
+            Some(Err(poisoned)) => std::mem::take(&mut *poisoned.into_inner()),
+            None => Vec::new(),
+        };
+        pool.in_place_scope(|scope| {
+            scope.spawn_broadcast(|_, ctx| take(ctx.index() + 1).into_iter().for_each(&f));
+            take(0).into_iter().for_each(&f);
+        });
     }
 }
 
@@ -145,8 +187,9 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
-    /// `num_envs` copies of `cfg`. `num_threads`: `None` uses rayon's global pool (all cores),
-    /// `Some(n)` builds a dedicated pool of `n` threads (`Some(1)`: one worker, no parallelism).
+    /// `num_envs` copies of `cfg`, stepped by `num_threads` threads: the calling thread and
+    /// a dedicated pool of `num_threads - 1` (`None`: one per core; `Some(1)`: the calling
+    /// thread alone).
     pub fn new(
         cfg: EnvConfig,
         num_envs: usize,
@@ -244,28 +287,29 @@ impl VecEnv {
         let b = &mut self.buffers;
         let envs = &mut self.envs;
         let slots = &mut self.slots;
-        self.executor.run(|| {
-            envs.par_iter_mut()
-                .zip(b.observations.par_chunks_mut(d))
-                .zip(b.info.par_chunks_mut(INFO_DIM))
-                .zip(slots.par_iter_mut())
-                .enumerate()
-                .for_each(|(i, (((env, obs), info), slot))| {
-                    slot.error = None;
-                    if mask.is_some_and(|m| !m[i]) {
-                        return;
-                    }
-                    let seed = match seeds {
-                        Seeds::Continue => None,
-                        Seeds::Base(s) => Some(s.wrapping_add(i as u64)),
-                        Seeds::List(s) => Some(s[i]),
-                    };
-                    if let Err(e) = env.reset(seed, obs) {
-                        slot.error = Some(e);
-                    }
-                    info.copy_from_slice(env.info());
-                });
-        });
+        let rows = envs
+            .iter_mut()
+            .zip(b.observations.chunks_mut(d))
+            .zip(b.info.chunks_mut(INFO_DIM))
+            .zip(slots.iter_mut())
+            .enumerate()
+            .collect();
+        self.executor
+            .for_each_pinned(rows, |(i, (((env, obs), info), slot))| {
+                slot.error = None;
+                if mask.is_some_and(|m| !m[i]) {
+                    return;
+                }
+                let seed = match seeds {
+                    Seeds::Continue => None,
+                    Seeds::Base(s) => Some(s.wrapping_add(i as u64)),
+                    Seeds::List(s) => Some(s[i]),
+                };
+                if let Err(e) = env.reset(seed, obs) {
+                    slot.error = Some(e);
+                }
+                info.copy_from_slice(env.info());
+            });
         for i in 0..n {
             if let Some(e) = self.slots[i].error.take() {
                 return Err(e);
@@ -333,61 +377,62 @@ impl VecEnv {
         let envs = &mut self.envs;
         let slots = &mut self.slots;
         let pending = &mut self.pending_reset;
-        self.executor.run(|| {
-            envs.par_iter_mut()
-                .zip(b.observations.par_chunks_mut(d))
-                .zip(b.reward_terms.par_chunks_mut(t))
-                .zip(b.final_observations.par_chunks_mut(d))
-                .zip(b.info.par_chunks_mut(INFO_DIM))
-                .zip(b.final_info.par_chunks_mut(INFO_DIM))
-                .zip(slots.par_iter_mut())
-                .zip(pending.par_iter_mut())
-                .zip(actions.par_chunks(NUM_JOINTS))
-                .for_each(
-                    |(
-                        (((((((env, obs), terms), final_obs), info), final_info), slot), pending),
-                        action,
-                    )| {
-                        *slot = Slot::default();
-                        if *pending {
-                            *pending = false;
+        let rows = envs
+            .iter_mut()
+            .zip(b.observations.chunks_mut(d))
+            .zip(b.reward_terms.chunks_mut(t))
+            .zip(b.final_observations.chunks_mut(d))
+            .zip(b.info.chunks_mut(INFO_DIM))
+            .zip(b.final_info.chunks_mut(INFO_DIM))
+            .zip(slots.iter_mut())
+            .zip(pending.iter_mut())
+            .zip(actions.chunks(NUM_JOINTS))
+            .collect();
+        self.executor.for_each_pinned(
+            rows,
+            |(
+                (((((((env, obs), terms), final_obs), info), final_info), slot), pending),
+                action,
+            )| {
+                *slot = Slot::default();
+                if *pending {
+                    *pending = false;
+                    slot.was_reset = true;
+                    terms.fill(0.0);
+                    if let Err(e) = env.reset(None, obs) {
+                        slot.error = Some(e);
+                    }
+                    info.copy_from_slice(env.info());
+                    return;
+                }
+                let action = checked_action(action, bounds, 0)
+                    .and_then(|a| env.step_checked(&a, obs, terms));
+                match action {
+                    Ok(outcome) => slot.outcome = outcome,
+                    Err(e) => {
+                        slot.error = Some(e);
+                        return;
+                    }
+                }
+                info.copy_from_slice(env.info());
+                if slot.outcome.terminated || slot.outcome.truncated {
+                    match mode {
+                        AutoresetMode::NextStep => *pending = true,
+                        AutoresetMode::SameStep => {
+                            final_obs.copy_from_slice(obs);
+                            final_info.copy_from_slice(info);
+                            slot.has_final = true;
                             slot.was_reset = true;
-                            terms.fill(0.0);
                             if let Err(e) = env.reset(None, obs) {
                                 slot.error = Some(e);
                             }
                             info.copy_from_slice(env.info());
-                            return;
                         }
-                        let action = checked_action(action, bounds, 0)
-                            .and_then(|a| env.step_checked(&a, obs, terms));
-                        match action {
-                            Ok(outcome) => slot.outcome = outcome,
-                            Err(e) => {
-                                slot.error = Some(e);
-                                return;
-                            }
-                        }
-                        info.copy_from_slice(env.info());
-                        if slot.outcome.terminated || slot.outcome.truncated {
-                            match mode {
-                                AutoresetMode::NextStep => *pending = true,
-                                AutoresetMode::SameStep => {
-                                    final_obs.copy_from_slice(obs);
-                                    final_info.copy_from_slice(info);
-                                    slot.has_final = true;
-                                    slot.was_reset = true;
-                                    if let Err(e) = env.reset(None, obs) {
-                                        slot.error = Some(e);
-                                    }
-                                    info.copy_from_slice(env.info());
-                                }
-                                AutoresetMode::Disabled => {}
-                            }
-                        }
-                    },
-                );
-        });
+                        AutoresetMode::Disabled => {}
+                    }
+                }
+            },
+        );
         let b = &mut self.buffers;
         for (i, slot) in self.slots.iter_mut().enumerate() {
             if let Some(e) = slot.error.take() {
@@ -401,5 +446,63 @@ impl VecEnv {
             b.reset_in_step[i] = slot.was_reset;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pinned_runs_cover_every_item_once_on_the_same_thread_each_call() {
+        for threads in 1..=4 {
+            let ex = Executor::new(Some(threads)).unwrap();
+            assert_eq!(ex.num_threads(), threads);
+            for n in 0..=9 {
+                let seen = |_: ()| {
+                    let ids = Mutex::new(vec![None; n]);
+                    let mut counts = vec![0; n];
+                    ex.for_each_pinned((0..n).zip(counts.iter_mut()).collect(), |(i, c)| {
+                        *c += 1;
+                        ids.lock().unwrap()[i] = Some(std::thread::current().id());
+                    });
+                    assert!(counts.iter().all(|c| *c == 1), "{threads} {n} {counts:?}");
+                    ids.into_inner().unwrap()
+                };
+                let first = seen(());
+                assert_eq!(first, seen(()), "{threads} threads, {n} items: runs moved");
+                let distinct: std::collections::HashSet<_> = first.iter().collect();
+                assert_eq!(
+                    distinct.len(),
+                    threads.min(n),
+                    "{threads} threads, {n} items"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn uneven_splits_step_the_same_as_one_thread() {
+        let mut cfg = EnvConfig::default();
+        cfg.task.kind = crate::TaskKind::Walk;
+        let run = |threads| {
+            let mut v =
+                VecEnv::new(cfg.clone(), 5, Some(threads), AutoresetMode::SameStep).unwrap();
+            v.reset(Seeds::Base(7)).unwrap();
+            let actions: Vec<f32> = (0..5 * NUM_JOINTS)
+                .map(|k| (k as f32 * 0.37).sin() * 0.4)
+                .collect();
+            for _ in 0..20 {
+                v.step(&actions).unwrap();
+            }
+            v.buffers().clone()
+        };
+        let one = run(1);
+        for threads in [2, 3, 8] {
+            let other = run(threads);
+            assert_eq!(one.observations, other.observations, "{threads} threads");
+            assert_eq!(one.reward_terms, other.reward_terms, "{threads} threads");
+            assert_eq!(one.info, other.info, "{threads} threads");
+        }
     }
 }
