@@ -45,10 +45,9 @@ tripod_gym/Walk-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  # Exploration noise std exp(-1.0) = 0.37 (was exp(-0.5) = 0.61): two seeds scored 3154 and
-  # 3052 against 2952 and 3011 for two runs at -0.5, and their learning curves dipped 13% and
-  # 0% below the untrained policy against 9% and 59% (README "Learned gaits").
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  # log_std_init -1.0 (noise std 0.37) was measured: higher return on reduced and rapier, but
+  # 46-48% lower on MuJoCo against 31% (README "Learned gaits"), so -0.5 stays.
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 tripod_gym/LiftLeg-v0:
   n_envs: 16
