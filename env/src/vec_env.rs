@@ -135,14 +135,10 @@ impl Executor {
     /// env to whichever thread came first).
     fn for_each_pinned<T: Send>(&self, items: Vec<T>, f: impl Fn(T) + Sync) {
         let threads = self.num_threads().min(items.len());
-        let Executor::Pool(pool) = self else {
-            items.into_iter().for_each(f);
-            return;
+        let pool = match self {
+            Executor::Pool(pool) if threads > 1 => pool,
+            _ => return items.into_iter().for_each(f),
         };
-        if threads <= 1 {
-            items.into_iter().for_each(f);
-            return;
-        }
         // Balanced: run lengths differ by at most one.
         let (base, longer) = (items.len() / threads, items.len() % threads);
         let mut rest = items.into_iter();
@@ -459,7 +455,7 @@ mod tests {
             let ex = Executor::new(Some(threads)).unwrap();
             assert_eq!(ex.num_threads(), threads);
             for n in 0..=9 {
-                let seen = |_: ()| {
+                let seen = || {
                     let ids = Mutex::new(vec![None; n]);
                     let mut counts = vec![0; n];
                     ex.for_each_pinned((0..n).zip(counts.iter_mut()).collect(), |(i, c)| {
@@ -469,8 +465,8 @@ mod tests {
                     assert!(counts.iter().all(|c| *c == 1), "{threads} {n} {counts:?}");
                     ids.into_inner().unwrap()
                 };
-                let first = seen(());
-                assert_eq!(first, seen(()), "{threads} threads, {n} items: runs moved");
+                let first = seen();
+                assert_eq!(first, seen(), "{threads} threads, {n} items: runs moved");
                 let distinct: std::collections::HashSet<_> = first.iter().collect();
                 assert_eq!(
                     distinct.len(),
