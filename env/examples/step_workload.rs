@@ -51,5 +51,9 @@ fn main() {
             resets += 1;
         }
     }
-    eprintln!("{workload}: {steps} steps, {resets} resets");
+    // The last observation's bits: a change meant to keep the physics bit for bit shows here.
+    let bits = obs
+        .iter()
+        .fold(0u64, |h, x| h.rotate_left(5) ^ u64::from(x.to_bits()));
+    eprintln!("{workload}: {steps} steps, {resets} resets, observation bits {bits:016x}");
 }

@@ -9,38 +9,76 @@
 //! the problem is solved by an active-set method on each contact's status (off, sticking, or
 //! sliding along a direction), each try one small dense solve:
 //!
-//! 1. all rows as equalities (Cholesky): in stance this is the exact answer, first try;
+//! 1. a search from every row sticking first tries all rows as equalities (Cholesky): in
+//!    stance this is the exact answer;
 //! 2. otherwise statuses change one normal at a time (a pulling sticking contact first tries
-//!    to slide, a separating one lets go, a penetrating one comes back), and sliding
-//!    directions follow the sliding velocity with a step that halves when it oscillates;
-//! 3. if that has not settled after 32 tries, projected Gauss-Seidel on the friction cone,
-//!    started from the last iterate, for at most 64 sweeps.
+//!    to slide, a separating one lets go, a penetrating one comes back), a sliding contact
+//!    whose velocity runs along its friction sticks, and sliding directions follow the
+//!    sliding velocity (a damped fixed point on their angle, or secant steps: see
+//!    [`SearchMode`]);
+//! 3. if that has not settled after 32 tries (31 from the last step's statuses), projected
+//!    Gauss-Seidel on the friction cone, started from the last iterate, for at most 64
+//!    sweeps.
 //!
 //! Statuses persist from step to step (a foot that slid keeps sliding, in nearly the same
 //! direction), so the caller passes the last step's answer ([`Problem::set_initial_status`],
-//! [`Problem::final_status`]). The first try is still the cold one (every row sticking:
-//! stance's answer, unchanged); when it fails the search goes on from the last step's
-//! statuses, and where those include sliding contacts their directions are searched by
-//! secant steps instead of the damped fixed point. A fallback's approximate answer is then
-//! polished: its statuses searched exactly for a few tries (Gauss-Seidel's answer depends on
-//! the rows' order, so without it mirror-image worlds part ways at the first fallback).
-//! Measured under uniform random actions in [-0.5, 0.5] (callgrind,
-//! `examples/step_workload.rs`): 38% fewer instructions per step, the fallback in ~3% of the
-//! solves that iterate (from ~6% of all steps). Wherever no contact
-//! slides, the answer is bit for bit the cold search's (the same final statuses, the same
-//! last solve): the golden recording, whose touchdowns slide only in cold solves, is
-//! unchanged.
+//! [`Problem::final_status`]) and a search that does not start all sticking starts there,
+//! without the cold try. A fallback's approximate answer is then polished: its statuses
+//! searched exactly for a few tries (Gauss-Seidel's answer depends on the rows' order, so
+//! without it mirror-image worlds part ways at the first fallback). Only a search from
+//! sliding contacts uses the faster rules ([`SearchMode::WARM`]); the others keep the rules
+//! they always had, and wherever everything sticks the answer is the cold try's numbers
+//! (also where a warm search ends so, or falls back). So the golden recording's episodes,
+//! whose touchdowns slide in cold solves, are unchanged bit for bit (`tests/golden.rs`;
+//! replacing `hypot` could in principle move a cold search's last bits, and does not
+//! there). The README's "Measured" section has the instruction counts under random
+//! actions, step by step of the search's design.
 
 // Index loops over small fixed-size arrays read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
 /// Sweeps of the projected Gauss-Seidel fallback (it starts from the last active-set
-/// iterate, which is close; the fallback ran in ~6% of steps under random actions and 0% in
-/// stance).
+/// iterate, which is close; never in stance, and in about 2% of the solves under random
+/// actions before the warm search's rules, fewer after).
 const PGS_MAX_SWEEPS: usize = 64;
 
 /// Status iterations before falling back to projected Gauss-Seidel.
 const MAX_STATUS_ITERATIONS: usize = 32;
+
+/// How a status search turns sliding directions and when it lets a sliding contact stick.
+#[derive(Clone, Copy, Debug)]
+struct SearchMode {
+    /// Secant steps on each direction's angle (else the damped fixed point alone).
+    secant: bool,
+    /// A sliding contact sticks when the velocity its try leaves has this much of its size
+    /// along the friction impulse.
+    stick_along: f64,
+    /// A sliding direction is settled when the velocity it leaves opposes it to this angle,
+    /// rad.
+    tolerance_rad: f64,
+}
+
+impl SearchMode {
+    /// A search from every row sticking (stance, touchdowns, the hold), or from contacts that
+    /// let go but none that slid. Its numbers are the ones the golden recording pins bit for
+    /// bit, so it keeps the rules it always had.
+    const COLD: Self = Self {
+        secant: false,
+        stick_along: 0.99,
+        tolerance_rad: 1e-7,
+    };
+    /// A search from the last step's statuses where a contact slid (exploration, walking):
+    /// secant steps; a contact whose velocity runs within 45 degrees of its
+    /// friction sticks (the search settles directions from less oblique ones, and spun
+    /// them round for all its tries from more: within 8 degrees, 2% of the solves under
+    /// random actions fell back); directions settled to 1e-5 rad (the friction force within
+    /// 10 ppm of its direction).
+    const WARM: Self = Self {
+        secant: true,
+        stick_along: std::f64::consts::FRAC_1_SQRT_2,
+        tolerance_rad: 1e-5,
+    };
+}
 
 /// Status iterations that polish the fallback's answer into an exact one.
 const POLISH_ITERATIONS: usize = 8;
@@ -273,30 +311,23 @@ impl Problem {
             return lambda;
         }
         // Active sets on contact status (off, sticking, sliding in a direction), each try one
-        // small linear solve. The first try, every row sticking, is symmetric positive
-        // definite and solved by Cholesky: in stance it is the answer. Sliding directions
-        // follow the tangential velocity (a fixed point that settles in a few iterations for
-        // a handful of contacts).
+        // small linear solve. A search that starts with every row sticking (stance) starts
+        // with the cold try: all rows as equalities, symmetric positive definite, solved by
+        // Cholesky; in stance it is the answer. One that starts from the last step's other
+        // statuses starts there: a foot that slid usually slides on, in nearly the same
+        // direction, and the cold try would be wasted.
         let mut status = [Status::Stick; MAX_ROWS];
-        // Secant directions only for a solve warm started with sliding contacts.
-        let secant = (0..self.n).any(|i| {
+        let mut search = [DirectionSearch::START; MAX_ROWS];
+        let warm = (0..self.n).any(|i| self.is_unilateral(i) && self.initial[i] != Status::Stick);
+        let slid = (0..self.n).any(|i| {
             self.kind[i] == RowKind::Normal && matches!(self.initial[i], Status::Slide(_))
         });
-        let mut search = [DirectionSearch::START; MAX_ROWS];
-        let mut solved = self.solve_all(&mut lambda);
-        if solved {
-            if let Verdict::Solved = self.next_status(&mut status, &mut search, secant, &lambda) {
-                self.last[..self.n].copy_from_slice(&status[..self.n]);
-                return lambda;
-            }
-        }
-        // The cold start's first try failed: continue from the last step's statuses where
-        // there are any (the answer is then the same as cold wherever no contact slides:
-        // the same final statuses and the same last solve), else from the changed ones.
-        let warm = (0..self.n).any(|i| self.is_unilateral(i) && self.initial[i] != Status::Stick);
-        if warm {
-            status = [Status::Stick; MAX_ROWS];
-            search = [DirectionSearch::START; MAX_ROWS];
+        let mode = if slid {
+            SearchMode::WARM
+        } else {
+            SearchMode::COLD
+        };
+        let solved = if warm {
             for i in (0..self.n).filter(|&i| self.is_unilateral(i)) {
                 status[i] = match self.initial[i] {
                     // Only a contact with tangent rows can slide.
@@ -304,15 +335,39 @@ impl Problem {
                     s => s,
                 };
             }
-        }
-        if solved || warm {
-            solved = self.solve_status(&status, &mut lambda);
-        }
-        // (The first check above was the first of the tries.)
+            self.solve_status(&status, &mut lambda)
+        } else if self.solve_all(&mut lambda) {
+            if let Verdict::Solved = self.next_status(&mut status, &mut search, mode, &lambda) {
+                self.last[..self.n].copy_from_slice(&status[..self.n]);
+                return lambda;
+            }
+            self.solve_status(&status, &mut lambda)
+        } else {
+            false
+        };
+        // (Each check is a try, 32 in all counting a cold start's first; a warm one skips
+        // that try.)
         let tries = MAX_STATUS_ITERATIONS - 1;
-        if self.settle(&mut status, &mut search, secant, &mut lambda, solved, tries) {
+        if self.settle(&mut status, &mut search, mode, &mut lambda, solved, tries) {
             self.last[..self.n].copy_from_slice(&status[..self.n]);
+            if warm && status[..self.n].iter().all(|s| *s == Status::Stick) {
+                // Everything sticks: the cold try's answer, which a cold start would have
+                // returned (Cholesky's numbers, not the status solve's).
+                self.solve_all(&mut lambda);
+            }
             return lambda;
+        }
+        if warm {
+            // Before falling back, the cold try a cold start would have made (where
+            // everything sticks, its numbers are the answer).
+            let mut stick = [0.0; MAX_ROWS];
+            let mut status = [Status::Stick; MAX_ROWS];
+            if self.solve_all(&mut stick) {
+                if let Verdict::Solved = self.next_status(&mut status, &mut search, mode, &stick) {
+                    self.last[..self.n].copy_from_slice(&status[..self.n]);
+                    return stick;
+                }
+            }
         }
         self.project_all(&mut lambda);
         self.pgs(&mut lambda);
@@ -323,7 +378,17 @@ impl Problem {
         let mut search = [DirectionSearch::START; MAX_ROWS];
         let solved = self.solve_status(&status, &mut polished);
         let tries = POLISH_ITERATIONS;
-        if self.settle(&mut status, &mut search, true, &mut polished, solved, tries) {
+        if self.settle(
+            &mut status,
+            &mut search,
+            SearchMode {
+                secant: true,
+                ..mode
+            },
+            &mut polished,
+            solved,
+            tries,
+        ) {
             self.last[..self.n].copy_from_slice(&status[..self.n]);
             return polished;
         }
@@ -338,7 +403,7 @@ impl Problem {
         &mut self,
         status: &mut [Status; MAX_ROWS],
         search: &mut [DirectionSearch; MAX_ROWS],
-        secant: bool,
+        mode: SearchMode,
         lambda: &mut [f64; MAX_ROWS],
         mut solved: bool,
         tries: usize,
@@ -347,7 +412,7 @@ impl Problem {
             if !solved {
                 return false;
             }
-            if let Verdict::Solved = self.next_status(status, search, secant, lambda) {
+            if let Verdict::Solved = self.next_status(status, search, mode, lambda) {
                 return true;
             }
             solved = self.solve_status(status, lambda);
@@ -364,7 +429,7 @@ impl Problem {
                 Status::Off
             } else if self.group_of(i).len() == 3 {
                 let (t1, t2) = (lambda[i + 1], lambda[i + 2]);
-                let t = t1.hypot(t2);
+                let t = norm2(t1, t2);
                 if t > 0.0 && t >= self.mu * lambda[i] * (1.0 - 1e-9) {
                     Status::Slide([t1 / t, t2 / t])
                 } else {
@@ -382,7 +447,10 @@ impl Problem {
     /// contacts that are off carry nothing.
     fn solve_status(&mut self, status: &[Status; MAX_ROWS], lambda: &mut [f64; MAX_ROWS]) -> bool {
         let n = self.n;
+        // Each unknown's row and, for a sliding normal, its direction (that column is W's
+        // normal column plus mu times its tangent columns along the direction).
         let mut unknown = [0usize; MAX_ROWS];
+        let mut slide: [Option<[f64; 2]>; MAX_ROWS] = [None; MAX_ROWS];
         let mut m = 0;
         let mut i = 0;
         while i < n {
@@ -395,8 +463,9 @@ impl Problem {
                         m += 1;
                     }
                 }
-                Status::Slide(_) => {
+                Status::Slide(u) => {
                     unknown[m] = i;
+                    slide[m] = Some(u);
                     m += 1;
                 }
             }
@@ -411,14 +480,12 @@ impl Problem {
         let mut x = [0.0; MAX_ROWS];
         for e in 0..m {
             let re = unknown[e];
-            for c in 0..m {
-                let rc = unknown[c];
-                a[e][c] = match status[rc] {
-                    Status::Slide(u) if self.kind[rc] == RowKind::Normal => {
-                        self.w[re][rc]
-                            + self.mu * (u[0] * self.w[re][rc + 1] + u[1] * self.w[re][rc + 2])
-                    }
-                    _ => self.w[re][rc],
+            let w = &self.w[re];
+            let columns = unknown[..m].iter().zip(&slide[..m]);
+            for (a, (&rc, slide)) in a[e][..m].iter_mut().zip(columns) {
+                *a = match slide {
+                    Some(u) => w[rc] + self.mu * (u[0] * w[rc + 1] + u[1] * w[rc + 2]),
+                    None => w[rc],
                 };
             }
             a[e][e] += eps;
@@ -431,7 +498,7 @@ impl Problem {
         for e in 0..m {
             let re = unknown[e];
             lambda[re] = x[e];
-            if let Status::Slide(u) = status[re] {
+            if let Some(u) = slide[e] {
                 lambda[re + 1] = self.mu * u[0] * x[e];
                 lambda[re + 2] = self.mu * u[1] * x[e];
             }
@@ -446,7 +513,7 @@ impl Problem {
         &self,
         status: &mut [Status; MAX_ROWS],
         search: &mut [DirectionSearch; MAX_ROWS],
-        secant: bool,
+        mode: SearchMode,
         lambda: &[f64; MAX_ROWS],
     ) -> Verdict {
         let n = self.n;
@@ -472,7 +539,7 @@ impl Problem {
                 // slide before letting it go.
                 Status::Stick if self.group_of(i).len() == 3 => {
                     let (t1, t2) = (lambda[i + 1], lambda[i + 2]);
-                    let t = t1.hypot(t2);
+                    let t = norm2(t1, t2);
                     if t > 0.0 {
                         Status::Slide([t1 / t, t2 / t])
                     } else {
@@ -492,7 +559,7 @@ impl Problem {
             match status[i] {
                 Status::Off => {}
                 Status::Stick => {
-                    let t = t1.hypot(t2);
+                    let t = norm2(t1, t2);
                     if t > self.mu * lambda[i] * (1.0 + 1e-9) + 1e-15 {
                         status[i] = Status::Slide([t1 / t, t2 / t]);
                         changed = true;
@@ -502,41 +569,39 @@ impl Problem {
                     // Sliding velocity must oppose the friction impulse.
                     let w1 = self.residual(lambda, i + 1);
                     let w2 = self.residual(lambda, i + 2);
-                    let speed = w1.hypot(w2);
+                    let speed = norm2(w1, w2);
                     let along = w1 * u[0] + w2 * u[1];
-                    // Friction too strong for sliding (the velocity it leaves runs along the
-                    // impulse, not against it): the contact sticks. Oblique velocities only
-                    // mean the direction is not settled yet.
-                    if speed <= 1e-12 || along > 0.99 * speed {
+                    // Friction too strong for sliding: the velocity it leaves runs along the
+                    // impulse, not against it, so the contact sticks (if it cannot, the stick
+                    // check turns it back to sliding, along the sticking impulse). Velocities
+                    // less oblique than that only mean the direction is not settled yet.
+                    if speed <= 1e-12 || along > mode.stick_along * speed {
                         status[i] = Status::Stick;
                         changed = true;
+                    } else if mode.secant {
+                        // The angle from u to the wanted direction -w / |w|.
+                        let (cross, dot) = (u[1] * w1 - u[0] * w2, -(u[0] * w1 + u[1] * w2));
+                        let delta = angle_of(cross, dot);
+                        if delta.abs() > mode.tolerance_rad {
+                            let step = search[i].next(delta);
+                            let (sin, cos) = step.sin_cos();
+                            let turned = [u[0] * cos - u[1] * sin, u[0] * sin + u[1] * cos];
+                            // (Renormalised: rounding would otherwise add up.)
+                            let norm = norm2(turned[0], turned[1]);
+                            status[i] = Status::Slide([turned[0] / norm, turned[1] / norm]);
+                            changed = true;
+                        }
                     } else {
-                        if secant {
-                            // The angle from u to the wanted direction -w / |w|.
-                            let (cross, dot) = (u[1] * w1 - u[0] * w2, -(u[0] * w1 + u[1] * w2));
-                            let delta = angle_of(cross, dot);
-                            if delta.abs() > 1e-7 {
-                                let step = search[i].next(delta);
-                                let (sin, cos) = step.sin_cos();
-                                let turned = [u[0] * cos - u[1] * sin, u[0] * sin + u[1] * cos];
-                                // (Renormalised: rounding would otherwise add up.)
-                                let norm = turned[0].hypot(turned[1]);
-                                status[i] = Status::Slide([turned[0] / norm, turned[1] / norm]);
-                                changed = true;
-                            }
-                        } else {
-                            // Move the direction's angle towards the one the sliding velocity
-                            // asks for, halving the step whenever the correction changes
-                            // sign: the plain fixed point oscillates when sliding legs
-                            // interact.
-                            let current = u[1].atan2(u[0]);
-                            let wanted = (-w2).atan2(-w1);
-                            let delta = wrap_pi(wanted - current);
-                            if delta.abs() > 1e-7 {
-                                let angle = current + search[i].damped(delta);
-                                status[i] = Status::Slide([angle.cos(), angle.sin()]);
-                                changed = true;
-                            }
+                        // Move the direction's angle towards the one the sliding velocity
+                        // asks for, halving the step whenever the correction changes sign:
+                        // the plain fixed point oscillates when sliding legs interact.
+                        let current = u[1].atan2(u[0]);
+                        let wanted = (-w2).atan2(-w1);
+                        let delta = wrap_pi(wanted - current);
+                        if delta.abs() > mode.tolerance_rad {
+                            let angle = current + search[i].damped(delta);
+                            status[i] = Status::Slide([angle.cos(), angle.sin()]);
+                            changed = true;
                         }
                     }
                 }
@@ -656,16 +721,21 @@ fn lu_solve(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], m: usize, x: &mut [f64; MAX_ROW
         if a[pivot][col].abs() <= 1e-300 || a[pivot][col].is_nan() {
             return false;
         }
-        a.swap(col, pivot);
-        x.swap(col, pivot);
-        let inv = 1.0 / a[col][col];
         let (upper, lower) = a.split_at_mut(col + 1);
-        let prow = &upper[col];
+        let prow = &mut upper[col];
+        if pivot != col {
+            // Columns left of `col` are never read again: swap only the rest (whole rows
+            // cost a 256-byte copy each).
+            prow[col..m].swap_with_slice(&mut lower[pivot - col - 1][col..m]);
+            x.swap(col, pivot);
+        }
+        let prow = &*prow;
+        let inv = 1.0 / prow[col];
         for (k, row) in lower.iter_mut().take(m - col - 1).enumerate() {
             let f = row[col] * inv;
             if f != 0.0 {
-                for c in col..m {
-                    row[c] -= f * prow[c];
+                for (r, p) in row[col..m].iter_mut().zip(&prow[col..m]) {
+                    *r -= f * p;
                 }
                 x[col + 1 + k] -= f * x[col];
             }
@@ -673,8 +743,8 @@ fn lu_solve(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], m: usize, x: &mut [f64; MAX_ROW
     }
     for i in (0..m).rev() {
         let mut s = x[i];
-        for k in i + 1..m {
-            s -= a[i][k] * x[k];
+        for (a, x) in a[i][i + 1..m].iter().zip(&x[i + 1..m]) {
+            s -= a * x;
         }
         x[i] = s / a[i][i];
         if !x[i].is_finite() {
@@ -682,6 +752,13 @@ fn lu_solve(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], m: usize, x: &mut [f64; MAX_ROW
         }
     }
     true
+}
+
+/// `|(a, b)|`. Impulses and velocities here are far from overflow or underflow, where
+/// `f64::hypot` spends its care (it cost 2% of a step under random actions).
+#[inline]
+fn norm2(a: f64, b: f64) -> f64 {
+    (a * a + b * b).sqrt()
 }
 
 #[inline]
@@ -757,7 +834,9 @@ mod tests {
             "{statuses:?}"
         );
         // From the answer's own statuses, from stale directions, and from a contact that
-        // was off: the same impulses (to the direction search's tolerance).
+        // was off: the same impulses, to the warm search's tolerance (a direction settled to
+        // within it moves these O(1) impulses by about as much, times the legs' coupling).
+        let bound = 10.0 * SearchMode::WARM.tolerance_rad;
         let turned = |s: Status, by: f64| match s {
             Status::Slide(u) => {
                 let (sin, cos) = by.sin_cos();
@@ -776,11 +855,52 @@ mod tests {
             let got = warm.solve();
             for i in 0..6 {
                 assert!(
-                    (got[i] - expected[i]).abs() < 1e-6,
+                    (got[i] - expected[i]).abs() < bound,
                     "row {i}: {got:?} vs {expected:?}"
                 );
             }
             assert!(matches!(warm.final_status(3), Status::Slide(_)));
+        }
+    }
+
+    #[test]
+    fn a_warm_search_that_ends_sticking_gives_the_cold_numbers() {
+        // One contact, coupled W, that sticks (a tangential impulse of about 0.14 against
+        // mu n of about 0.5).
+        let sticking = || {
+            let mut p = Problem::new(0.5);
+            p.n = 3;
+            for i in 0..3 {
+                p.w[i][i] = 1.0 + 0.1 * i as f64;
+            }
+            for (a, b, w) in [(0, 1, 0.2), (1, 2, -0.1), (0, 2, 0.05)] {
+                p.w[a][b] = w;
+                p.w[b][a] = w;
+            }
+            p.kind[1] = RowKind::Tangent { normal_row: 0 };
+            p.kind[2] = RowKind::Tangent { normal_row: 0 };
+            p.r[..3].copy_from_slice(&[1.0, 0.3, -0.1]);
+            p
+        };
+        let mut cold = sticking();
+        let expected = cold.solve();
+        assert_eq!(cold.final_status(0), Status::Stick);
+        // (The status solve's numbers for the same statuses differ in the last bits: this
+        // test would see a warm search that returned those.)
+        let mut lu = [0.0; MAX_ROWS];
+        assert!(sticking().solve_status(&[Status::Stick; MAX_ROWS], &mut lu));
+        assert_ne!(lu, expected);
+        // Last step it slid, or was off: the search starts there and ends sticking, with the
+        // cold try's numbers to the last bit (the golden recording depends on it).
+        for start in [
+            Status::Slide([0.0, 1.0]),
+            Status::Slide([-1.0, 0.0]),
+            Status::Off,
+        ] {
+            let mut warm = sticking();
+            warm.set_initial_status(0, start);
+            assert_eq!(warm.solve(), expected, "from {start:?}");
+            assert_eq!(warm.final_status(0), Status::Stick);
         }
     }
 
