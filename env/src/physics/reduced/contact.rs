@@ -184,6 +184,16 @@ enum Verdict {
     Changed,
 }
 
+/// How the cold try (every row sticking) went.
+enum ColdTry {
+    /// It is the answer.
+    Answer,
+    /// Its check changed some statuses.
+    Changed,
+    /// Its solve failed (`W` not positive definite).
+    Unsolvable,
+}
+
 /// Most constraint rows one step can have (7 contact points x 3, 9 joint limits).
 pub const MAX_ROWS: usize = 32;
 
@@ -319,9 +329,11 @@ impl Problem {
         let mut status = [Status::Stick; MAX_ROWS];
         let mut search = [DirectionSearch::START; MAX_ROWS];
         let warm = (0..self.n).any(|i| self.is_unilateral(i) && self.initial[i] != Status::Stick);
-        let slid = (0..self.n).any(|i| {
-            self.kind[i] == RowKind::Normal && matches!(self.initial[i], Status::Slide(_))
-        });
+        // (A search that slid is warm: stance skips the scan.)
+        let slid = warm
+            && (0..self.n).any(|i| {
+                self.kind[i] == RowKind::Normal && matches!(self.initial[i], Status::Slide(_))
+            });
         let mode = if slid {
             SearchMode::WARM
         } else {
@@ -336,14 +348,12 @@ impl Problem {
                 };
             }
             self.solve_status(&status, &mut lambda)
-        } else if self.solve_all(&mut lambda) {
-            if let Verdict::Solved = self.next_status(&mut status, &mut search, mode, &lambda) {
-                self.last[..self.n].copy_from_slice(&status[..self.n]);
-                return lambda;
-            }
-            self.solve_status(&status, &mut lambda)
         } else {
-            false
+            match self.cold_try(&mut status, &mut search, mode, &mut lambda) {
+                ColdTry::Answer => return lambda,
+                ColdTry::Changed => self.solve_status(&status, &mut lambda),
+                ColdTry::Unsolvable => false,
+            }
         };
         // (Each check is a try, 32 in all counting a cold start's first; a warm one skips
         // that try.)
@@ -362,11 +372,8 @@ impl Problem {
             // everything sticks, its numbers are the answer).
             let mut stick = [0.0; MAX_ROWS];
             let mut status = [Status::Stick; MAX_ROWS];
-            if self.solve_all(&mut stick) {
-                if let Verdict::Solved = self.next_status(&mut status, &mut search, mode, &stick) {
-                    self.last[..self.n].copy_from_slice(&status[..self.n]);
-                    return stick;
-                }
+            if let ColdTry::Answer = self.cold_try(&mut status, &mut search, mode, &mut stick) {
+                return stick;
             }
         }
         self.project_all(&mut lambda);
@@ -394,6 +401,27 @@ impl Problem {
         }
         self.last = self.status_of(&lambda);
         lambda
+    }
+
+    /// The cold try into `lambda`, checked from `status` (every row sticking); on an answer
+    /// `self.last` holds its statuses, on a change `status` holds the changed ones.
+    fn cold_try(
+        &mut self,
+        status: &mut [Status; MAX_ROWS],
+        search: &mut [DirectionSearch; MAX_ROWS],
+        mode: SearchMode,
+        lambda: &mut [f64; MAX_ROWS],
+    ) -> ColdTry {
+        if !self.solve_all(lambda) {
+            return ColdTry::Unsolvable;
+        }
+        match self.next_status(status, search, mode, lambda) {
+            Verdict::Solved => {
+                self.last[..self.n].copy_from_slice(&status[..self.n]);
+                ColdTry::Answer
+            }
+            Verdict::Changed => ColdTry::Changed,
+        }
     }
 
     /// Up to `tries` checks of the status solution in `lambda` (`solved`: whether its solve
