@@ -184,3 +184,35 @@ def test_every_evaluation_of_the_learning_curve_plays_the_same_episodes(tmp_path
     drawn, at_start = returns(EvalCallback)
     assert at_start == 0
     assert not np.array_equal(drawn[0], drawn[1])
+
+
+def test_each_policy_update_gets_the_learner_threads() -> None:
+    """`train` gives torch every core for PPO's update and one thread while collecting (where
+    the simulation needs the cores)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import _learner_threads
+
+    seen: dict[str, set[int]] = {"collect": set(), "update": set()}
+
+    class Probe(PPO):
+        def train(self) -> None:
+            seen["update"].add(torch.get_num_threads())
+            super().train()
+
+    class Collect(BaseCallback):
+        def _on_step(self) -> bool:
+            seen["collect"].add(torch.get_num_threads())
+            return True
+
+    before = torch.get_num_threads()
+    try:
+        model = Probe("MlpPolicy", TripodVecEnv(2, task="walk", task_max_episode_steps=20),
+                      n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu")
+        model.learn(32, callback=[_learner_threads(BaseCallback, 1, 2), Collect()])
+    finally:
+        torch.set_num_threads(before)
+    assert seen == {"collect": {1}, "update": {2}}

@@ -297,6 +297,13 @@ pub struct TaskConfig {
     pub command_lateral_m_per_s: [f64; 2],
     /// Walk: yaw rate command range, rad/s (default: [-0.3, 0.3]).
     pub command_yaw_rate_rad_per_s: [f64; 2],
+    /// Walk: share of episodes commanded to turn on the spot, their forward and lateral
+    /// commands zero and the yaw rate drawn as usual; a uniform draw seldom asks for it,
+    /// and a policy trained without it turns only by walking forward, 0-1 (default: 0).
+    pub command_turn_in_place_share: f64,
+    /// Walk: share of episodes commanded to stand still, every command zero (Isaac Lab's
+    /// `rel_standing_envs`), 0-1, at most 1 with `command_turn_in_place_share` (default: 0).
+    pub command_standing_share: f64,
     /// Walk: tracking tolerance sigma_v, m/s (default: 0.1).
     pub lin_vel_sigma_m_per_s: f64,
     /// Walk: tracking tolerance sigma_w, rad/s (default: 0.15).
@@ -331,6 +338,8 @@ impl Default for TaskConfig {
             command_forward_m_per_s: [0.0, 0.2],
             command_lateral_m_per_s: [-0.05, 0.05],
             command_yaw_rate_rad_per_s: [-0.3, 0.3],
+            command_turn_in_place_share: 0.0,
+            command_standing_share: 0.0,
             lin_vel_sigma_m_per_s: 0.1,
             yaw_rate_sigma_rad_per_s: 0.15,
             tracking_window_secs: 0.5,
@@ -390,6 +399,20 @@ impl TaskConfig {
             self.command_yaw_rate_rad_per_s,
             -10.0,
             10.0,
+        )?;
+        validate::in_range(
+            prefix,
+            "command_turn_in_place_share",
+            self.command_turn_in_place_share,
+            0.0,
+            1.0,
+        )?;
+        validate::in_range(
+            prefix,
+            "command_standing_share",
+            self.command_standing_share,
+            0.0,
+            1.0 - self.command_turn_in_place_share,
         )?;
         validate::positive(prefix, "lin_vel_sigma_m_per_s", self.lin_vel_sigma_m_per_s)?;
         validate::positive(

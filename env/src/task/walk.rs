@@ -72,13 +72,26 @@ impl Task for Walk {
         Some(("command", 3, "m/s, m/s, rad/s (forward, lateral, yaw rate)"))
     }
 
+    /// The three uniform draws come first and the share draw after them, only when a share
+    /// is set: shares of 0 leave every other draw where it was.
     fn sample(&self, cfg: &TaskConfig, rng: &mut dyn RngCore) -> TaskState {
+        let mut command = [
+            uniform(rng, cfg.command_forward_m_per_s),
+            uniform(rng, cfg.command_lateral_m_per_s),
+            uniform(rng, cfg.command_yaw_rate_rad_per_s),
+        ];
+        let (turn, stand) = (cfg.command_turn_in_place_share, cfg.command_standing_share);
+        if turn + stand > 0.0 {
+            let u = uniform(rng, [0.0, 1.0]);
+            if u < stand {
+                command = [0.0; 3];
+            } else if u < stand + turn {
+                command[0] = 0.0;
+                command[1] = 0.0;
+            }
+        }
         TaskState {
-            command: [
-                uniform(rng, cfg.command_forward_m_per_s),
-                uniform(rng, cfg.command_lateral_m_per_s),
-                uniform(rng, cfg.command_yaw_rate_rad_per_s),
-            ],
+            command,
             ..TaskState::default()
         }
     }
@@ -261,5 +274,56 @@ mod tests {
         let mut obs = [0.0f32; 3];
         Walk.write_observation(&t, &mut obs);
         assert_eq!(obs, t.command.map(|c| c as f32));
+    }
+
+    #[test]
+    fn command_shares_turn_on_the_spot_and_stand() {
+        use rand::{RngCore, SeedableRng};
+        let plain = TaskConfig::default();
+        let cfg = TaskConfig {
+            command_turn_in_place_share: 0.3,
+            command_standing_share: 0.1,
+            ..TaskConfig::default()
+        };
+        let n = 4000;
+        let (mut turning, mut standing) = (0, 0);
+        for seed in 0..n {
+            let rng = || rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let uniform = Walk.sample(&plain, &mut rng()).command;
+            let c = Walk.sample(&cfg, &mut rng()).command;
+            // The uniform draws keep their values; the share draw only zeroes some.
+            match c {
+                [0.0, 0.0, 0.0] => standing += 1,
+                [0.0, 0.0, w] => {
+                    assert_eq!(w, uniform[2]);
+                    turning += 1
+                }
+                _ => assert_eq!(c, uniform),
+            }
+        }
+        let share = |k: usize| k as f64 / n as f64;
+        assert!((share(turning) - 0.3).abs() < 0.03, "{turning}");
+        assert!((share(standing) - 0.1).abs() < 0.02, "{standing}");
+        // Shares of 0 draw nothing more than the three uniforms.
+        let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut b = a.clone();
+        Walk.sample(&plain, &mut a);
+        for r in [
+            plain.command_forward_m_per_s,
+            plain.command_lateral_m_per_s,
+            plain.command_yaw_rate_rad_per_s,
+        ] {
+            uniform(&mut b, r);
+        }
+        assert_eq!(a.next_u64(), b.next_u64());
+        // Shares adding up to more than everything are an error.
+        let over = TaskConfig {
+            command_turn_in_place_share: 0.7,
+            command_standing_share: 0.4,
+            ..TaskConfig::default()
+        };
+        let robot = crate::robot::RobotConfig::default();
+        assert!(over.validate("task", &robot).is_err());
+        assert!(cfg.validate("task", &robot).is_ok());
     }
 }

@@ -126,7 +126,11 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     the speed it can hold is the one over a gait cycle. The tolerances are half the command
     ranges (``sigma_v`` 0.1 m/s, ``sigma_w`` 0.15 rad/s). ``air_time`` charges each touchdown
     by how much the step fell short of ``task.min_air_time_secs`` (default 0.2 s): without it
-    PPO learns a shuffle of 8-10 hops per foot per second.
+    PPO learns a shuffle of 8-10 hops per foot per second. The command is drawn per episode,
+    each part uniform in its range (``task.command_*_m_per_s``, ``task.command_yaw_rate_rad_per_s``);
+    ``task.command_turn_in_place_share`` of the episodes then zero the forward and lateral
+    commands (turning on the spot) and ``task.command_standing_share`` zero all three (both
+    default 0).
 
     ## Starting state
     The nominal pose (``robot.nominal_pose_rad``) plus uniform joint noise of

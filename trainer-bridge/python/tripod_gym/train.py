@@ -124,11 +124,40 @@ def _fixed_set_eval(base: Any) -> Any:
     return FixedSetEval
 
 
+def _learner_threads(base: Any, collect: int, learn: int) -> Any:
+    """A callback (`base`: SB3's BaseCallback, imported lazily) that gives torch `learn`
+    threads for each policy update and `collect` while the rollout is collected. Collecting
+    alternates the simulation (every core) with small forward passes, so one torch thread
+    there; the update runs alone, and on 2 cores two threads cut PPO's update from 17.5 s to
+    10.5 s per 82k steps of Walk (the learner took most of the main job's time)."""
+    import torch
+
+    class LearnerThreads(base):  # type: ignore[misc,valid-type]
+        def _on_rollout_start(self) -> None:
+            torch.set_num_threads(collect)
+
+        def _on_rollout_end(self) -> None:
+            torch.set_num_threads(learn)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return LearnerThreads()
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 def train(args: argparse.Namespace) -> Path:
     import torch
     import yaml
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
     from .sb3 import TripodVecEnv
@@ -193,12 +222,15 @@ def train(args: argparse.Namespace) -> Path:
                            save_path=str(run / "checkpoints"), name_prefix="model",
                            save_vecnormalize=True),
         *extra_callbacks,
-        # Last: its step-0 evaluation sees the mirror-symmetrised statistics.
+        # After MirrorObsStats: its step-0 evaluation sees the mirror-symmetrised statistics.
         _fixed_set_eval(EvalCallback)(eval_env, eval_seed=args.seed + 10_000,
                                       n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
                                       log_path=str(run / "eval"), best_model_save_path=str(run),
                                       verbose=0),
     ]
+    if args.algo == "ppo":  # SAC updates every few steps, in small batches: one thread
+        callbacks.append(_learner_threads(BaseCallback, max(1, args.torch_threads),
+                                          max(1, args.learner_threads or _cores())))
     print(f"training {args.algo.upper()} on {env_id}: {budget:,} steps, {n_envs} envs -> {run}",
           flush=True)
     start = time.time()
@@ -262,12 +294,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="config keyword, e.g. --set task_max_episode_steps=500 (repeatable)")
     p.add_argument("--out", default="runs", help="parent folder of run folders")
     p.add_argument("--run-dir", default=None, help="exact run folder (default: out/<task>-<algo>-<time>)")
-    p.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=4)
+    p.add_argument("--eval-every", type=int, default=100_000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=16,
+                   help="episodes per evaluation, run side by side: each point of the "
+                        "learning curve is their mean (default 16)")
     p.add_argument("--checkpoint-every", type=int, default=100_000)
     p.add_argument("--threads", type=int, default=None, help="simulation threads (default: all cores)")
     p.add_argument("--torch-threads", type=int, default=1,
-                   help="torch threads (default 1: on few cores the simulation needs the rest)")
+                   help="torch threads while collecting rollouts (default 1: the simulation "
+                        "needs the rest of the cores)")
+    p.add_argument("--learner-threads", type=int, default=None,
+                   help="torch threads for each PPO update, which runs alone (default: every "
+                        "core this process may use)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--record-episodes", type=int, default=0,
                    help="after training, evaluate this many episodes and record them to "
