@@ -49,6 +49,10 @@ def _sb3_predict(run: Path, algo: str, obs: np.ndarray) -> np.ndarray:
     model = {"ppo": PPO, "sac": SAC}[algo].load(run / "model.zip", device="cpu")
     with open(run / "vecnormalize.pkl", "rb") as f:
         vecnorm = pickle.load(f)
+    # A policy whose critic sees privileged blocks (tripod_gym.critic) takes them after the
+    # observation; its actor ignores them, so zeros do.
+    extra = int(model.observation_space.shape[0]) - obs.shape[1]
+    obs = np.concatenate([obs, np.zeros((len(obs), extra), obs.dtype)], axis=1)
     actions, _ = model.predict(vecnorm.normalize_obs(obs), deterministic=True)
     return np.asarray(actions)
 
@@ -88,7 +92,8 @@ def test_the_walk_policy_is_mirror_symmetric_in_sb3_onnxruntime_and_rust(runs: d
     with open(run / "vecnormalize.pkl", "rb") as f:
         rms = pickle.load(f).obs_rms
     rng = np.random.default_rng(3)
-    obs = (rng.normal(size=(256, rms.mean.size)) * np.sqrt(rms.var) + rms.mean).astype(np.float32)
+    d = maps.obs_index.size  # the observation (statistics of any critic blocks follow it)
+    obs = (rng.normal(size=(256, d)) * np.sqrt(rms.var[:d]) + rms.mean[:d]).astype(np.float32)
     mirrored = np.ascontiguousarray(maps.mirror_obs(obs))
     session = ort.InferenceSession(str(run / "policy.onnx"))
     for act in (lambda o: _sb3_predict(run, "ppo", o),

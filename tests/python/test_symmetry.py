@@ -79,3 +79,27 @@ def test_the_maps_are_involutions_and_know_every_block() -> None:
     assert np.allclose(norm(maps.mirror_obs(x)), maps.mirror_obs(norm(x)), atol=1e-12)
     with pytest.raises(ConfigError, match="nominal hip yaw"):
         mirror_maps("walk", build_config("walk", robot_nominal_pose_rad=[0.1, 0.5, 1.0]))
+
+
+def test_the_critic_blocks_mirror_with_the_observation() -> None:
+    """The critic's privileged blocks (tripod_gym.critic) under the extended maps."""
+    pytest.importorskip("stable_baselines3")
+    from tripod_gym.critic import CriticObs
+    from tripod_gym.sb3 import TripodVecEnv
+
+    maps = mirror_maps("walk", critic_obs=True)
+    x = np.arange(maps.obs_index.size, dtype=np.float64) + 1.0
+    assert np.array_equal(maps.mirror_obs(maps.mirror_obs(x)), x)
+    env, mirror = (CriticObs(TripodVecEnv(1, config=e.config_toml)) for e in _pair("walk"))
+    env.seed(4)
+    mirror.seed(4)
+    obs, obs_m = env.reset(), mirror.reset()
+    rng = np.random.default_rng(2)
+    d = maps.obs_index.size
+    for _ in range(60):
+        action = np.clip(rng.normal(0, 0.4, (1, 9)), -1, 1).astype(np.float32)
+        obs, *_ = env.step(action)
+        obs_m, *_ = mirror.step(maps.mirror_action(action))
+        assert np.abs(maps.mirror_obs(obs) - obs_m).max() <= 1e-5 * max(1.0, np.abs(obs_m).max())
+    # The critic's lateral velocity and yaw rate moved, so their signs were tested.
+    assert np.abs(obs[0, d - 7:][[1, 2, 4, 5]]).max() > 1e-3

@@ -193,10 +193,15 @@ def _stochastic(run: Path, episodes: int, n_envs: int, seed: int, threads: int |
                        full_info=True)
     env: Any = raw
     hp = yaml.safe_load((run / "hyperparams.yml").read_text())
+    from .train import vec_env_wrapper
+
+    wrapper = vec_env_wrapper(hp.get("vec_env_wrapper"))
+    if wrapper is not None:
+        env = wrapper(env)
     algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
     model = algos[hp["algo"]].load(run / "model.zip", device="cpu")
     if (run / "vecnormalize.pkl").exists():
-        env = VecNormalize.load(str(run / "vecnormalize.pkl"), raw)
+        env = VecNormalize.load(str(run / "vecnormalize.pkl"), env)
         env.training = False
         env.norm_reward = False
     if record is not None:

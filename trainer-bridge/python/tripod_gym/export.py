@@ -7,7 +7,9 @@ The graph holds, in order: VecNormalize's observation normalisation and clip
 (PPO: the policy MLP and ``action_net``; SAC: ``latent_pi``, ``mu`` and the tanh squash,
 rescaled to the action bounds), and the action clipping that SB3's ``predict`` applies. A
 mirror-symmetric PPO policy (:class:`tripod_gym.symmetry.MirrorPolicy`) runs its MLP on the
-normalised observation and on its mirror, and averages the first with the mirrored second. Input
+normalised observation and on its mirror, and averages the first with the mirrored second; a
+critic's privileged blocks (:mod:`tripod_gym.critic`), which its actor never reads, are
+dropped with their normalisation statistics. Input
 ``observation`` ``[batch, obs_dim]``, output ``action`` ``[batch, 9]``, float32.
 
 The exporter builds the graph with ``onnx.helper`` from the trained weights, at opset 17, in
@@ -189,6 +191,7 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
 
     policy = model.policy
     mirror = None
+    keep: int | None = None  # the actor's inputs: the critic's blocks after them are dropped
 
     def linears(seq: torch.nn.Module) -> list[torch.nn.Linear]:
         mods = list(seq.children()) if isinstance(seq, torch.nn.Sequential) else [seq]
@@ -208,7 +211,8 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
         head: Any = policy.action_net
         if isinstance(policy, MirrorPolicy):
             head = policy.action_net.linear
-            mirror = (policy.maps.obs_matrix(), policy.maps.act_matrix())
+            keep = policy.actor_obs_dim
+            mirror = (policy.maps.obs_matrix()[:keep, :keep], policy.maps.act_matrix())
         layers = linears(policy.mlp_extractor.policy_net) + [head]
         activation, squash = type(policy.activation_fn()).__name__, False
     elif hasattr(policy, "actor"):  # SAC / TD3-style actor
@@ -222,13 +226,16 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
         activation, squash = (acts[0] if acts else "ReLU"), True
     else:
         raise ExportError(f"policy {type(policy).__name__}: the exporter handles PPO and SAC")
+    weights = arrays(layers)
+    if keep is not None:
+        weights[0] = (np.ascontiguousarray(weights[0][0][:, :keep]), weights[0][1])
     space = model.action_space
-    spec = ActorSpec(layers=arrays(layers), activation=activation, squash=squash,
+    spec = ActorSpec(layers=weights, activation=activation, squash=squash,
                      action_low=np.asarray(space.low, np.float32),
                      action_high=np.asarray(space.high, np.float32), mirror=mirror)
     if vecnorm is not None and getattr(vecnorm, "norm_obs", True):
-        spec.obs_mean = np.asarray(vecnorm.obs_rms.mean, np.float64)
-        spec.obs_var = np.asarray(vecnorm.obs_rms.var, np.float64)
+        spec.obs_mean = np.asarray(vecnorm.obs_rms.mean, np.float64)[:keep]
+        spec.obs_var = np.asarray(vecnorm.obs_rms.var, np.float64)[:keep]
         spec.obs_epsilon = float(vecnorm.epsilon)
         spec.obs_clip = float(vecnorm.clip_obs)
     return spec

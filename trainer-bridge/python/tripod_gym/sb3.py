@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from . import _native
 from .datasets import Recordable
 from .config import Seeding, build_config, check_count
-from .envs import NUM_JOINTS, as_action, control_dt, control_fps, info_keys, single_spaces
+from .envs import INFO_FIELDS, NUM_JOINTS, as_action, control_dt, control_fps, info_keys, single_spaces
 from .render import RenderSettings, View
 from .errors import ConfigError, TripodError, step_native
 
@@ -130,14 +130,20 @@ class TripodVecEnv(Recordable, VecEnv):
         self._actions: NDArray[np.float32] | None = None
         self._seeding = Seeding(num_envs)
         self._is_copy = False
+        #: The diagnostics (``INFO_FIELDS``, ``(num_envs, I)``) of the last reset or step,
+        #: and of the ended envs' terminal steps (None when none ended), for wrappers such
+        #: as :class:`tripod_gym.critic.CriticObs`.
+        self.last_info: NDArray[np.float64] = np.zeros((num_envs, len(INFO_FIELDS)))
+        self.last_final_info: NDArray[np.float64] | None = None
 
     # -- core API ---------------------------------------------------------------------------
 
     def reset(self) -> VecEnvObs:
         if any(self._options):
             raise ConfigError(f"unknown reset options {self._options[0]}: none are supported")
-        obs, _ = self._seeding.reset(self._native, list(self._seeds),
-                                     np.ones(self.num_envs, np.bool_))
+        obs, info = self._seeding.reset(self._native, list(self._seeds),
+                                        np.ones(self.num_envs, np.bool_))
+        self.last_info, self.last_final_info = info, None
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._is_copy = False
         self._reset_seeds()
@@ -156,6 +162,7 @@ class TripodVecEnv(Recordable, VecEnv):
         terms, diag, has_final, final_obs, final_diag = (r.reward_terms, r.info, r.has_final,
                                                          r.final_observations, r.final_info)
         self._actions = None
+        self.last_info, self.last_final_info = diag, final_diag
         dones = terminated | truncated
         if self.full_info:
             # SB3 convention: an ended env's info describes its terminal step.

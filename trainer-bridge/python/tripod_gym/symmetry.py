@@ -43,7 +43,11 @@ _VECTOR_SIGNS = {
     "imu_gravity_in_base": (1.0, -1.0, 1.0),
     "imu_angvel_in_base": (-1.0, 1.0, -1.0),
     "command": (1.0, -1.0, -1.0),
+    "filtered_velocity": (1.0, -1.0, -1.0),
+    "base_velocity": (1.0, -1.0, -1.0),
 }
+#: Per-entry signs of the other blocks that reflecting y leaves in place.
+_SCALAR_BLOCKS = {"base_height": (1.0,)}
 _JOINT_BLOCKS = ("joint_pos_from_nominal", "joint_vel", "last_action")
 _LEG_BLOCKS = ("leg_load", "foot_contact", "lift_leg_one_hot")
 
@@ -84,11 +88,12 @@ def _joint_map(offset: int) -> tuple[list[int], list[float]]:
     return index, [s for _ in _LEG_ORDER for s in _JOINT_SIGN]
 
 
-def mirror_maps(task: str, config_toml: str | None = None) -> MirrorMaps:
+def mirror_maps(task: str, config_toml: str | None = None, critic_obs: bool = False) -> MirrorMaps:
     """The mirror maps of `task`'s observation and action, derived from its observation
     layout (a block this module does not know is an error, so that a new block gets its map
-    decided). With `config_toml`, checks that the nominal hip yaw is 0 (joint blocks are
-    offsets from it, and only a zero offset mirrors to its negative)."""
+    decided); with `critic_obs`, of the observation followed by the critic's blocks
+    (:mod:`tripod_gym.critic`). With `config_toml`, checks that the nominal hip yaw is 0
+    (joint blocks are offsets from it, and only a zero offset mirrors to its negative)."""
     if config_toml is not None:
         nominal = tomllib.loads(config_toml)["robot"]["nominal_pose_rad"]
         if nominal[0] != 0.0:
@@ -96,13 +101,23 @@ def mirror_maps(task: str, config_toml: str | None = None) -> MirrorMaps:
                               f"policy needs a nominal hip yaw of 0", field="robot.nominal_pose_rad")
     index: list[int] = []
     sign: list[float] = []
-    for name, offset, size, _unit in _native.observation_layout(task):
+    blocks = [(name, offset, size) for name, offset, size, _unit in _native.observation_layout(task)]
+    if critic_obs:
+        from .critic import CRITIC_BLOCKS
+
+        offset = sum(size for _, _, size in blocks)
+        for name, size, _unit in CRITIC_BLOCKS:
+            blocks.append((name, offset, size))
+            offset += size
+    for name, offset, size in blocks:
         if name in _JOINT_BLOCKS and size == 9:
             i, s = _joint_map(offset)
         elif name in _LEG_BLOCKS and size == 3:
             i, s = [offset + leg for leg in _LEG_ORDER], [1.0] * 3
         elif name in _VECTOR_SIGNS and size == 3:
             i, s = [offset + k for k in range(3)], list(_VECTOR_SIGNS[name])
+        elif name in _SCALAR_BLOCKS and size == len(_SCALAR_BLOCKS[name]):
+            i, s = [offset + k for k in range(size)], list(_SCALAR_BLOCKS[name])
         else:
             raise ConfigError(f"observation block {name!r} ({size} entries): no mirror map known",
                               field="observation_layout")
@@ -132,13 +147,18 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
         obs_index: torch.Tensor
         obs_sign: torch.Tensor
 
-        def __init__(self, inner: Any, maps: MirrorMaps) -> None:
+        actor_mask: torch.Tensor
+
+        def __init__(self, inner: Any, maps: MirrorMaps, actor_dim: int) -> None:
             super().__init__()
             self.inner: Any = inner
             self.latent_dim_pi = inner.latent_dim_pi
             self.latent_dim_vf = inner.latent_dim_vf
             self.register_buffer("obs_index", torch.as_tensor(maps.obs_index, dtype=torch.long))
             self.register_buffer("obs_sign", torch.as_tensor(maps.obs_sign, dtype=torch.float32))
+            # The critic's blocks (after the first actor_dim entries) reach the actor as zeros.
+            mask = (torch.arange(maps.obs_index.size) < actor_dim).to(torch.float32)
+            self.register_buffer("actor_mask", mask)
 
         @property
         def policy_net(self) -> nn.Module:
@@ -157,6 +177,7 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
             return self.forward_actor(features), self.forward_critic(features)
 
         def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+            features = features * self.actor_mask
             own: torch.Tensor = self.inner.forward_actor(features)
             mirrored: torch.Tensor = self.inner.forward_actor(self._mirror(features))
             return torch.cat([own, mirrored], dim=-1)
@@ -189,14 +210,25 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
         layout the maps come from (``python -m tripod_gym train`` passes it; hyperparameter
         files name the policy ``MirrorMlpPolicy``)."""
 
-        def __init__(self, *args: Any, mirror_task: str = "walk", **kwargs: Any) -> None:
+        def __init__(self, observation_space: Any, *args: Any, mirror_task: str = "walk",
+                     **kwargs: Any) -> None:
             self.mirror_task = mirror_task
-            self.maps = mirror_maps(mirror_task)
-            super().__init__(*args, **kwargs)
+            self.actor_obs_dim = sum(size for _, _, size, _ in _native.observation_layout(mirror_task))
+            self.critic_obs_dim = int(observation_space.shape[0]) - self.actor_obs_dim
+            from .critic import CRITIC_DIM
+
+            if self.critic_obs_dim not in (0, CRITIC_DIM):
+                raise ConfigError(
+                    f"observation of {observation_space.shape[0]} entries: {mirror_task}'s has "
+                    f"{self.actor_obs_dim}, with the critic's blocks {self.actor_obs_dim + CRITIC_DIM}",
+                    field="policy")
+            self.maps = mirror_maps(mirror_task, critic_obs=self.critic_obs_dim > 0)
+            super().__init__(observation_space, *args, **kwargs)
 
         def _build_mlp_extractor(self) -> None:
             super()._build_mlp_extractor()
-            self.mlp_extractor = _MirrorExtractor(self.mlp_extractor, self.maps)  # type: ignore[assignment]
+            self.mlp_extractor = _MirrorExtractor(self.mlp_extractor, self.maps,  # type: ignore[assignment]
+                                                  self.actor_obs_dim)
 
         def _build(self, lr_schedule: Any) -> None:
             super()._build(lr_schedule)

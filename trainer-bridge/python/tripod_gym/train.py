@@ -56,6 +56,21 @@ def _eval_kwargs(text: Any) -> Any:
     return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
 
 
+def vec_env_wrapper(name: Any) -> Any:
+    """rl-zoo3's ``vec_env_wrapper`` entry (a dotted class name, e.g.
+    ``tripod_gym.critic.CriticObs``) as the class, or None."""
+    if name is None:
+        return None
+    import importlib
+
+    module, _, cls = str(name).rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError, ValueError):
+        raise ConfigError(f"vec_env_wrapper {name!r}: not an importable class",
+                          field="vec_env_wrapper") from None
+
+
 def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Episode returns and lengths from an SB3 monitor file (one JSON header line, then CSV
     with columns r, l, t)."""
@@ -171,6 +186,8 @@ def train(args: argparse.Namespace) -> Path:
     normalize = _eval_kwargs(hp.pop("normalize", False))
     norm_kwargs = normalize if isinstance(normalize, dict) else ({} if normalize else None)
     policy = hp.pop("policy", "MlpPolicy")
+    wrapper_name = hp.pop("vec_env_wrapper", None)
+    wrapper = vec_env_wrapper(wrapper_name)
     # rl-zoo3's env_kwargs: config keywords for the env (under --set, which wins).
     env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None)) or {})
     if "policy_kwargs" in hp:
@@ -186,17 +203,19 @@ def train(args: argparse.Namespace) -> Path:
     (run / "config.toml").write_text(config_toml)
     used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,
             "seed": args.seed, "policy": policy, "normalize": normalize,
+            **({"vec_env_wrapper": wrapper_name} if wrapper_name else {}),
             **({"env_kwargs": repr(env_kwargs)} if env_kwargs else {}),
             **{k: (repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 
     torch.set_num_threads(max(1, args.torch_threads))
-    train_env: VecEnv = VecMonitor(
-        TripodVecEnv(n_envs, config=config_toml, num_threads=args.threads),
-        filename=str(run / "monitor.csv"),
-    )
-    eval_env: VecEnv = VecMonitor(TripodVecEnv(max(1, min(n_envs, args.eval_episodes)), config=config_toml,
-                                       num_threads=args.threads))
+
+    def make(num_envs: int) -> VecEnv:
+        env: VecEnv = TripodVecEnv(num_envs, config=config_toml, num_threads=args.threads)
+        return env if wrapper is None else wrapper(env)
+
+    train_env: VecEnv = VecMonitor(make(n_envs), filename=str(run / "monitor.csv"))
+    eval_env: VecEnv = VecMonitor(make(max(1, min(n_envs, args.eval_episodes))))
     if norm_kwargs is not None:
         train_env = VecNormalize(train_env, gamma=hp.get("gamma", 0.99), **norm_kwargs)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,
@@ -213,9 +232,11 @@ def train(args: argparse.Namespace) -> Path:
             raise ConfigError(f"policy {MIRROR_POLICY}: PPO only (the algo is {args.algo})", field="policy")
         policy_class = MirrorPolicy
         hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "mirror_task": args.task}
-        extra_callbacks.append(MirrorObsStats(mirror_maps(args.task, config_toml)))
+        mirror_maps(args.task, config_toml)  # checks the config's nominal pose
     model = cls(policy_class, train_env, seed=args.seed, device="cpu", verbose=0,
                 tensorboard_log=str(run / "tensorboard"), **hp)
+    if policy == MIRROR_POLICY:  # the policy's maps: with the critic's blocks where it has them
+        extra_callbacks.append(MirrorObsStats(model.policy.maps))
     eval_every = max(1, args.eval_every // n_envs)
     callbacks = [
         CheckpointCallback(save_freq=max(1, args.checkpoint_every // n_envs),

@@ -25,6 +25,9 @@ tripod_gym/Walk-v0:
   # Mirror-symmetric by construction (tripod_gym.symmetry.MirrorPolicy; tripod_gym's train
   # resolves the name): a plain MLP learned to turn one way only.
   policy: 'MirrorMlpPolicy'
+  # The critic also sees the filtered velocity the reward scores, the velocity and the
+  # height (tripod_gym.critic; the actor and the policy file do not).
+  vec_env_wrapper: tripod_gym.critic.CriticObs
   # Trained as deployed: the robot runtime holds the servos' goals to 4x their no-load speed
   # (4 rad/s; tripod-driver's TARGET_RATE_PER_NO_LOAD_SPEED), and a goal reaches the servos
   # about 4 ms after the observation it answers (the bus work of a cycle, README "Deploy"),
