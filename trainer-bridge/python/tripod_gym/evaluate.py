@@ -191,13 +191,10 @@ def _stochastic(run: Path, episodes: int, n_envs: int, seed: int, threads: int |
 
     raw = TripodVecEnv(n_envs, config=(run / "config.toml").read_text(), num_threads=threads,
                        full_info=True)
-    env: Any = raw
     hp = yaml.safe_load((run / "hyperparams.yml").read_text())
     from .train import vec_env_wrapper
 
-    wrapper = vec_env_wrapper(hp.get("vec_env_wrapper"))
-    if wrapper is not None:
-        env = wrapper(env)
+    env: Any = vec_env_wrapper(hp.get("vec_env_wrapper"))(raw)
     algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
     model = algos[hp["algo"]].load(run / "model.zip", device="cpu")
     if (run / "vecnormalize.pkl").exists():

@@ -58,9 +58,9 @@ def _eval_kwargs(text: Any) -> Any:
 
 def vec_env_wrapper(name: Any) -> Any:
     """rl-zoo3's ``vec_env_wrapper`` entry (a dotted class name, e.g.
-    ``tripod_gym.critic.CriticObs``) as the class, or None."""
+    ``tripod_gym.critic.CriticObs``) as the class; no entry: a pass-through."""
     if name is None:
-        return None
+        return lambda env: env
     import importlib
 
     module, _, cls = str(name).rpartition(".")
@@ -211,8 +211,7 @@ def train(args: argparse.Namespace) -> Path:
     torch.set_num_threads(max(1, args.torch_threads))
 
     def make(num_envs: int) -> VecEnv:
-        env: VecEnv = TripodVecEnv(num_envs, config=config_toml, num_threads=args.threads)
-        return env if wrapper is None else wrapper(env)
+        return wrapper(TripodVecEnv(num_envs, config=config_toml, num_threads=args.threads))
 
     train_env: VecEnv = VecMonitor(make(n_envs), filename=str(run / "monitor.csv"))
     eval_env: VecEnv = VecMonitor(make(max(1, min(n_envs, args.eval_episodes))))
