@@ -203,6 +203,16 @@ def test_a_zero_training_budget_is_refused_before_training(tmp_path) -> None:
     assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
 
 
+@pytest.mark.parametrize("item, named", [("bogus:1", "bogus"), ("n_epochs", "n_epochs"),
+                                          ("seed:3", "seed"), ("learning_rate:cos_1e-3", "lin_")])
+def test_bad_hyperparameter_overrides_are_refused_before_training(tmp_path, item, named) -> None:
+    pytest.importorskip("stable_baselines3")
+    r = _cli("train", "--task", "stand", "--timesteps", "64", "--hyperparams", item,
+             "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    assert r.returncode == 1 and "ConfigError" not in r.stderr and named in r.stderr, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
+
+
 def test_a_negative_episode_id_is_a_usage_error(tmp_path) -> None:
     r = _cli("replay", str(tmp_path / "x.mcap"), "--episode", "-1")
     assert r.returncode == 2 and "episode ids are >= 0" in r.stderr, r.stderr

@@ -125,6 +125,33 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     assert len(list(load_episodes(tmp_path / "ro"))) >= 2
 
 
+def test_hyperparameter_overrides_and_linear_schedules() -> None:
+    """rl-zoo3's --hyperparams KEY:VALUE and lin_<start> schedules."""
+    from stable_baselines3 import PPO
+
+    from tripod_gym.train import _schedules, parse_hyperparams
+
+    hp = parse_hyperparams("ppo", ["n_epochs:3", "learning_rate:lin_1e-3", "clip_range:0.1",
+                                   "policy_kwargs:dict(net_arch=[8])"])
+    assert hp == {"n_epochs": 3, "learning_rate": "lin_1e-3", "clip_range": 0.1,
+                  "policy_kwargs": "dict(net_arch=[8])"}
+    _schedules(hp)
+    lr = hp["learning_rate"]
+    # SB3's progress_remaining runs from 1 (start) to 0 (end of the budget).
+    assert lr(1.0) == pytest.approx(1e-3) and lr(0.25) == pytest.approx(2.5e-4) and lr(0.0) == 0.0
+    assert hp["clip_range"] == 0.1
+    # The schedule survives SB3's save and load (the run's model.zip).
+    import tempfile
+
+    from tripod_gym.sb3 import TripodVecEnv
+
+    model = PPO("MlpPolicy", TripodVecEnv(2), learning_rate=lr, n_steps=8, batch_size=16,
+                device="cpu")
+    with tempfile.TemporaryDirectory() as d:
+        model.save(f"{d}/m.zip")
+        assert PPO.load(f"{d}/m.zip", device="cpu").lr_schedule(0.5) == pytest.approx(5e-4)
+
+
 def test_train_sac_command(tmp_path) -> None:
     run = tmp_path / "sac"
     cmd = [sys.executable, "-m", "tripod_gym", "train", "--task", "stand", "--algo", "sac",

@@ -56,6 +56,61 @@ def _eval_kwargs(text: Any) -> Any:
     return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
 
 
+#: The entries rl-zoo3 reads as schedules: a number, or ``lin_<start>`` (falls linearly to 0).
+SCHEDULES = ("learning_rate", "clip_range")
+
+
+def _schedules(hp: dict[str, Any]) -> None:
+    """rl-zoo3's ``lin_<start>`` schedules (``learning_rate: lin_3e-4``) as SB3 schedules, in
+    place: the value falls linearly from start to 0 over the training budget."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    for key in SCHEDULES:
+        value = hp.get(key)
+        if isinstance(value, str):
+            kind, _, start = value.partition("_")
+            try:
+                if kind != "lin":
+                    raise ValueError(kind)
+                hp[key] = LinearSchedule(float(start), 0.0, 1.0)
+            except ValueError:
+                raise ConfigError(f"{key} {value!r}: a number or lin_<start> (rl-zoo3's linear "
+                                  "schedule)", field=key) from None
+
+
+#: Entries of the hyperparameter files that are not the algorithm's keywords (rl-zoo3's).
+ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "vec_env_wrapper", "env_kwargs")
+
+
+def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
+    """``--hyperparams KEY:VALUE ...`` as entries: numbers as numbers, the rest as the text
+    (schedules and rl-zoo3's Python expressions are read later). Unknown keys are typed
+    errors here, not a TypeError from the algorithm."""
+    import inspect
+
+    from stable_baselines3 import PPO, SAC
+
+    # Less what train sets itself.
+    cls: type = {"ppo": PPO, "sac": SAC}[algo]
+    known = {k for k in inspect.signature(cls).parameters
+             if not k.startswith("_")} - {"self", "env", "device", "seed", "verbose", "tensorboard_log"}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition(":")
+        if not sep or key not in known | set(ZOO_KEYS):
+            raise ConfigError(f"--hyperparams {item!r}: KEY:VALUE with KEY one of "
+                              f"{sorted(known | set(ZOO_KEYS))}", field="hyperparams")
+        value: Any = text
+        for number in (int, float):
+            try:
+                value = number(text)
+                break
+            except ValueError:
+                pass
+        out[key] = value
+    return out
+
+
 def vec_env_wrapper(name: Any) -> Any:
     """rl-zoo3's ``vec_env_wrapper`` entry (a dotted class name, e.g.
     ``tripod_gym.critic.CriticObs``) as the class; no entry: a pass-through."""
@@ -178,7 +233,7 @@ def train(args: argparse.Namespace) -> Path:
     from .sb3 import TripodVecEnv
 
     env_id = TASK_IDS[args.task]
-    hp = load_hyperparams(args.algo, env_id)
+    hp = {**load_hyperparams(args.algo, env_id), **parse_hyperparams(args.algo, args.hyperparams)}
     n_envs = int(args.n_envs or hp.pop("n_envs", 8))
     hp.pop("n_envs", None)
     budget = int(args.timesteps if args.timesteps is not None else hp.pop("n_timesteps"))
@@ -192,6 +247,8 @@ def train(args: argparse.Namespace) -> Path:
     env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None)) or {})
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"])
+    schedules = {k: hp[k] for k in SCHEDULES if isinstance(hp.get(k), str)}
+    _schedules(hp)
 
     # The config is checked before the run folder exists: a bad --set or --config leaves
     # nothing behind.
@@ -205,7 +262,7 @@ def train(args: argparse.Namespace) -> Path:
             "seed": args.seed, "policy": policy, "normalize": normalize,
             **({"vec_env_wrapper": wrapper_name} if wrapper_name else {}),
             **({"env_kwargs": repr(env_kwargs)} if env_kwargs else {}),
-            **{k: (repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
+            **{k: (repr(v) if k == "policy_kwargs" else schedules.get(k, v)) for k, v in hp.items()}}
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 
     torch.set_num_threads(max(1, args.torch_threads))
@@ -307,6 +364,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=ALGOS, default="ppo")
     p.add_argument("--timesteps", type=_budget, default=None,
                    help="training budget in env steps, >= 1 (default: the hyperparameter file's)")
+    p.add_argument("--hyperparams", nargs="+", metavar="KEY:VALUE", default=[],
+                   help="override hyperparameter file entries, as rl-zoo3's: e.g. "
+                        "--hyperparams learning_rate:lin_3e-4 n_epochs:10")
     p.add_argument("--n-envs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None, help="env config TOML file")

@@ -21,7 +21,10 @@ tripod_gym/Stand-v0:
 
 tripod_gym/Walk-v0:
   n_envs: 16
-  n_timesteps: !!float 1.5e6
+  # 2M, not 1.5M: the speed error over 1 s windows fell from 0.019-0.021 to 0.017-0.019 m/s
+  # (seed 0, three held-out seed sets) and from 0.021 to 0.017 (seed 1); seed 2 stayed at
+  # 0.023-0.024. 465 s of training on the 2026-12-24 machine (README "Learned gaits").
+  n_timesteps: !!float 2e6
   # Mirror-symmetric by construction (tripod_gym.symmetry.MirrorPolicy; tripod_gym's train
   # resolves the name): a plain MLP learned to turn one way only.
   policy: 'MirrorMlpPolicy'
