@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job: set up (first run only), train a walking gait with PPO on the native batch
-# with the embedded defaults (2M steps, about 8 min of training on 2 cores), export the policy
+# with the embedded defaults (2M steps, 8-11 min of training on 2 cores), export the policy
 # to ONNX (RUN/policy.onnx, run in Rust), evaluate it on 16 episodes recorded to MCAP, print
 # the baseline table (the policy beside standing still and the scripted gaits on the same
 # seeds), and say where the policy, the learning curve and the recorded rollouts are.

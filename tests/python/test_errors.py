@@ -203,14 +203,32 @@ def test_a_zero_training_budget_is_refused_before_training(tmp_path) -> None:
     assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
 
 
-@pytest.mark.parametrize("item, named", [("bogus:1", "bogus"), ("n_epochs", "n_epochs"),
-                                          ("seed:3", "seed"), ("learning_rate:cos_1e-3", "lin_")])
-def test_bad_hyperparameter_overrides_are_refused_before_training(tmp_path, item, named) -> None:
+@pytest.mark.parametrize("items, field", [
+    (["bogus:1"], "hyperparams"), (["n_epochs"], "hyperparams"), (["seed:3"], "hyperparams"),
+    (["learning_rate:cos_1e-3"], "learning_rate"), (["clip_range_vf:lin_x"], "clip_range_vf"),
+    (["n_timesteps:0"], "n_timesteps"), (["n_envs:abc"], "n_envs"),
+    (["policy_kwargs:dict(activation_fn=ELU)"], "policy_kwargs"), (["policy:Bogus"], "policy"),
+])
+def test_bad_hyperparameter_overrides_are_refused_before_training(tmp_path, items, field) -> None:
+    """One line on stderr, exit 1, no run folder; with --debug, the ConfigError's traceback."""
     pytest.importorskip("stable_baselines3")
-    r = _cli("train", "--task", "stand", "--timesteps", "64", "--hyperparams", item,
-             "--out", str(tmp_path / "runs"), cwd=tmp_path)
-    assert r.returncode == 1 and "ConfigError" not in r.stderr and named in r.stderr, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
+    args = ("train", "--task", "stand", "--timesteps", "64", "--out", str(tmp_path / "runs"),
+            "--hyperparams", *items)
+    r = _cli(*args, cwd=tmp_path)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1, r.stderr[-2000:]
+    assert lines[0].startswith("python -m tripod_gym train: error: ")
+    assert not (tmp_path / "runs").exists()
+    debug = _cli(args[0], "--debug", *args[1:], cwd=tmp_path)
+    assert "tripod_gym.errors.ConfigError" in debug.stderr, debug.stderr[-2000:]
+    assert not (tmp_path / "runs").exists()
+    if field in ("hyperparams", "n_timesteps", "n_envs"):  # refused while parsing: which field
+        from tripod_gym.errors import ConfigError
+        from tripod_gym.train import parse_hyperparams
+
+        with pytest.raises(ConfigError) as e:
+            parse_hyperparams("ppo", items)
+        assert e.value.field == field
 
 
 def test_a_negative_episode_id_is_a_usage_error(tmp_path) -> None:

@@ -59,7 +59,9 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
            "--timesteps", "4096", "--n-envs", "4", "--run-dir", str(run), "--eval-every", "2048",
            "--eval-episodes", "2", "--no-progress", "--set", "task_max_episode_steps=40",
            "--record-episodes", "2",
-           "--set", "sim_physics_dt_secs=2e-3"]
+           "--set", "sim_physics_dt_secs=2e-3",
+           # rl-zoo3's overrides reach the model and the run's record.
+           "--hyperparams", "learning_rate:lin_1e-3", "n_epochs:2"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     for name in ("model.zip", "vecnormalize.pkl", "policy.onnx", "learning_curve.png",
@@ -77,6 +79,14 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     config = tomllib.loads((run / "config.toml").read_text())
     assert config["motor"]["max_target_rate_rad_per_s"] == 16.0
     assert "motor_max_target_rate_rad_per_s" in (run / "hyperparams.yml").read_text()
+    import yaml
+    from stable_baselines3 import PPO
+
+    used = yaml.safe_load((run / "hyperparams.yml").read_text())
+    assert used["learning_rate"] == "lin_1e-3" and used["n_epochs"] == 2
+    assert used["policy_kwargs"].startswith("dict("), "recorded as written, readable again"
+    model = PPO.load(run / "model.zip", device="cpu")
+    assert model.n_epochs == 2 and model.lr_schedule(0.5) == pytest.approx(5e-4)
     ev = subprocess.run([sys.executable, "-m", "tripod_gym", "evaluate", str(run),
                          "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.mcap")],
                         capture_output=True, text=True, timeout=600)
@@ -132,9 +142,13 @@ def test_hyperparameter_overrides_and_linear_schedules() -> None:
     from tripod_gym.train import _schedules, parse_hyperparams
 
     hp = parse_hyperparams("ppo", ["n_epochs:3", "learning_rate:lin_1e-3", "clip_range:0.1",
-                                   "policy_kwargs:dict(net_arch=[8])"])
+                                   "policy_kwargs:dict(net_arch=[8])", "use_sde:False",
+                                   "target_kl:None", "n_timesteps:2e3"])
+    # Literals as rl-zoo3 evaluates them ("False" is not a true string), the rest as text.
     assert hp == {"n_epochs": 3, "learning_rate": "lin_1e-3", "clip_range": 0.1,
-                  "policy_kwargs": "dict(net_arch=[8])"}
+                  "policy_kwargs": "dict(net_arch=[8])", "use_sde": False, "target_kl": None,
+                  "n_timesteps": 2000.0}
+    assert parse_hyperparams("ppo", ["learning_rate:'lin_1e-3'"]) == {"learning_rate": "lin_1e-3"}
     _schedules(hp)
     lr = hp["learning_rate"]
     # SB3's progress_remaining runs from 1 (start) to 0 (end of the budget).

@@ -1,7 +1,8 @@
 """``python -m tripod_gym train``: train a gait with stable-baselines3 on the native batch.
 
 Hyperparameters come from ``tripod_gym/hyperparams/<algo>.yml`` (rl-zoo3's format, one entry
-per env id); command-line flags override the budget, env count and seed. Everything a run
+per env id); command-line flags override the budget, env count and seed, and
+``--hyperparams KEY:VALUE`` any entry, as rl-zoo3's does. Everything a run
 produces lands in one folder:
 
 - ``config.toml`` (the full env config) and ``hyperparams.yml`` (what was used);
@@ -47,17 +48,22 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     return dict(table[env_id])
 
 
-def _eval_kwargs(text: Any) -> Any:
+def _eval_kwargs(text: Any, key: str = "hyperparams") -> Any:
     """rl-zoo3 stores policy_kwargs and normalize as Python expressions."""
     if not isinstance(text, str):
         return text
     import torch.nn as nn
 
-    return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})  # noqa: S307
+    try:
+        return eval(text, {"__builtins__": {}},  # noqa: S307
+                    {"dict": dict, "nn": nn, "True": True, "False": False, "None": None})
+    except Exception as e:  # a NameError, SyntaxError, ...: the user's expression
+        raise ConfigError(f"{key} {text!r}: not a Python expression of dict, nn, True, False "
+                          f"and None ({type(e).__name__}: {e})", field=key) from None
 
 
 #: The entries rl-zoo3 reads as schedules: a number, or ``lin_<start>`` (falls linearly to 0).
-SCHEDULES = ("learning_rate", "clip_range")
+SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 
 
 def _schedules(hp: dict[str, Any]) -> None:
@@ -83,9 +89,12 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "vec_env_wrapper", "
 
 
 def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
-    """``--hyperparams KEY:VALUE ...`` as entries: numbers as numbers, the rest as the text
-    (schedules and rl-zoo3's Python expressions are read later). Unknown keys are typed
-    errors here, not a TypeError from the algorithm."""
+    """``--hyperparams KEY:VALUE ...`` as entries. A value is a Python literal where it is one
+    (``0.1``, ``False``, ``None``, ``(8, 'step')``), as rl-zoo3 evaluates it, else its text:
+    schedules (``lin_3e-4``) and rl-zoo3's expressions (``dict(net_arch=[64])``) are read
+    later. A value replaces the file's whole entry (for env keywords use ``--set``). Unknown
+    keys and bad budgets are typed errors here, not a TypeError from the algorithm."""
+    import ast
     import inspect
 
     from stable_baselines3 import PPO, SAC
@@ -101,12 +110,14 @@ def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
             raise ConfigError(f"--hyperparams {item!r}: KEY:VALUE with KEY one of "
                               f"{sorted(known | set(ZOO_KEYS))}", field="hyperparams")
         value: Any = text
-        for number in (int, float):
-            try:
-                value = number(text)
-                break
-            except ValueError:
-                pass
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            pass
+        if key in ("n_envs", "n_timesteps") and not (
+                isinstance(value, (int, float)) and not isinstance(value, bool)
+                and value >= 1 and float(value).is_integer()):
+            raise ConfigError(f"--hyperparams {item!r}: a whole number >= 1", field=key)
         out[key] = value
     return out
 
@@ -238,17 +249,24 @@ def train(args: argparse.Namespace) -> Path:
     hp.pop("n_envs", None)
     budget = int(args.timesteps if args.timesteps is not None else hp.pop("n_timesteps"))
     hp.pop("n_timesteps", None)
-    normalize = _eval_kwargs(hp.pop("normalize", False))
+    normalize = _eval_kwargs(hp.pop("normalize", False), "normalize")
     norm_kwargs = normalize if isinstance(normalize, dict) else ({} if normalize else None)
     policy = hp.pop("policy", "MlpPolicy")
     wrapper_name = hp.pop("vec_env_wrapper", None)
     wrapper = vec_env_wrapper(wrapper_name)
     # rl-zoo3's env_kwargs: config keywords for the env (under --set, which wins).
-    env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None)) or {})
+    env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None), "env_kwargs") or {})
+    # What was used, as written (the run's hyperparams.yml): expressions and schedules.
+    written = {k: hp[k] for k in ("policy_kwargs", *SCHEDULES) if isinstance(hp.get(k), str)}
     if "policy_kwargs" in hp:
-        hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"])
-    schedules = {k: hp[k] for k in SCHEDULES if isinstance(hp.get(k), str)}
+        hp["policy_kwargs"] = _eval_kwargs(hp["policy_kwargs"], "policy_kwargs")
     _schedules(hp)
+    if policy == MIRROR_POLICY and args.algo != "ppo":
+        raise ConfigError(f"policy {MIRROR_POLICY}: PPO only (the algo is {args.algo})", field="policy")
+    algo_cls: Any = {"ppo": PPO, "sac": SAC}[args.algo]
+    aliases = sorted(algo_cls.policy_aliases)
+    if policy != MIRROR_POLICY and policy not in aliases:
+        raise ConfigError(f"policy {policy!r}: one of {[*aliases, MIRROR_POLICY]}", field="policy")
 
     # The config is checked before the run folder exists: a bad --set or --config leaves
     # nothing behind.
@@ -262,7 +280,7 @@ def train(args: argparse.Namespace) -> Path:
             "seed": args.seed, "policy": policy, "normalize": normalize,
             **({"vec_env_wrapper": wrapper_name} if wrapper_name else {}),
             **({"env_kwargs": repr(env_kwargs)} if env_kwargs else {}),
-            **{k: (repr(v) if k == "policy_kwargs" else schedules.get(k, v)) for k, v in hp.items()}}
+            **{k: written.get(k, repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 
     torch.set_num_threads(max(1, args.torch_threads))
@@ -284,8 +302,6 @@ def train(args: argparse.Namespace) -> Path:
     if policy == MIRROR_POLICY:
         from .symmetry import MirrorObsStats, MirrorPolicy, mirror_maps
 
-        if args.algo != "ppo":
-            raise ConfigError(f"policy {MIRROR_POLICY}: PPO only (the algo is {args.algo})", field="policy")
         policy_class = MirrorPolicy
         hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "mirror_task": args.task}
         mirror_maps(args.task, config_toml)  # checks the config's nominal pose
@@ -366,7 +382,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="training budget in env steps, >= 1 (default: the hyperparameter file's)")
     p.add_argument("--hyperparams", nargs="+", metavar="KEY:VALUE", default=[],
                    help="override hyperparameter file entries, as rl-zoo3's: e.g. "
-                        "--hyperparams learning_rate:lin_3e-4 n_epochs:10")
+                        "--hyperparams learning_rate:lin_3e-4 n_epochs:10 (a value replaces "
+                        "the whole entry; env config keywords go to --set)")
     p.add_argument("--n-envs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None, help="env config TOML file")
