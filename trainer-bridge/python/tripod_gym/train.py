@@ -84,6 +84,13 @@ def _schedules(hp: dict[str, Any]) -> None:
                                   "schedule)", field=key) from None
 
 
+def algo_class(algo: str) -> Any:
+    """The SB3 class of `algo` (one of :data:`ALGOS`)."""
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
 #: Entries of the hyperparameter files that are not the algorithm's keywords (rl-zoo3's).
 ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "vec_env_wrapper", "env_kwargs")
 
@@ -97,11 +104,8 @@ def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
     import ast
     import inspect
 
-    from stable_baselines3 import PPO, SAC
-
     # Less what train sets itself.
-    cls: type = {"ppo": PPO, "sac": SAC}[algo]
-    known = {k for k in inspect.signature(cls).parameters
+    known = {k for k in inspect.signature(algo_class(algo)).parameters
              if not k.startswith("_")} - {"self", "env", "device", "seed", "verbose", "tensorboard_log"}
     out: dict[str, Any] = {}
     for item in items:
@@ -237,7 +241,6 @@ def _cores() -> int:
 def train(args: argparse.Namespace) -> Path:
     import torch
     import yaml
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
@@ -263,8 +266,8 @@ def train(args: argparse.Namespace) -> Path:
     _schedules(hp)
     if policy == MIRROR_POLICY and args.algo != "ppo":
         raise ConfigError(f"policy {MIRROR_POLICY}: PPO only (the algo is {args.algo})", field="policy")
-    algo_cls: Any = {"ppo": PPO, "sac": SAC}[args.algo]
-    aliases = sorted(algo_cls.policy_aliases)
+    cls = algo_class(args.algo)
+    aliases = sorted(cls.policy_aliases)
     if policy != MIRROR_POLICY and policy not in aliases:
         raise ConfigError(f"policy {policy!r}: one of {[*aliases, MIRROR_POLICY]}", field="policy")
 
@@ -296,7 +299,6 @@ def train(args: argparse.Namespace) -> Path:
                                 **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
     train_env.seed(args.seed)
 
-    cls = {"ppo": PPO, "sac": SAC}[args.algo]
     policy_class: Any = policy
     extra_callbacks = []
     if policy == MIRROR_POLICY:
