@@ -23,12 +23,11 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture(scope="session")
 def tripod_bin() -> Path:
-    """The `tripod` binary of the cargo profile in TRIPOD_PROFILE (default release; built
-    here if the Rust tests have not built it)."""
+    """The `tripod` binary of the cargo profile in TRIPOD_PROFILE (default release), built
+    here: cargo rebuilds it if the sources changed since (a binary left from an older tree
+    would test old code) and returns at once when the Rust tests have just built it."""
     root = Path(__file__).resolve().parents[2]
     profile = os.environ.get("TRIPOD_PROFILE", "release")
-    exe = root / "target" / profile / "tripod"
-    if not exe.exists():
-        subprocess.run(["cargo", "build", "--profile", profile, "-q", "--bin", "tripod"], cwd=root,
-                       check=True)
-    return exe
+    subprocess.run(["cargo", "build", "--profile", profile, "-q", "--bin", "tripod"], cwd=root,
+                   check=True)
+    return root / "target" / profile / "tripod"

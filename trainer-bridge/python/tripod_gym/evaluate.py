@@ -180,8 +180,6 @@ def _stochastic(run: Path, episodes: int, n_envs: int, seed: int, threads: int |
     actor), in `n_envs` envs whose generators continue from ``seed + i``."""
     try:
         import yaml
-        from stable_baselines3 import PPO, SAC
-        from stable_baselines3.common.base_class import BaseAlgorithm
         from stable_baselines3.common.vec_env import VecNormalize
 
         from .sb3 import TripodVecEnv
@@ -192,11 +190,10 @@ def _stochastic(run: Path, episodes: int, n_envs: int, seed: int, threads: int |
     raw = TripodVecEnv(n_envs, config=(run / "config.toml").read_text(), num_threads=threads,
                        full_info=True)
     hp = yaml.safe_load((run / "hyperparams.yml").read_text())
-    from .train import vec_env_wrapper
+    from .train import algo_class, vec_env_wrapper
 
     env: Any = vec_env_wrapper(hp.get("vec_env_wrapper"))(raw)
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-    model = algos[hp["algo"]].load(run / "model.zip", device="cpu")
+    model = algo_class(hp["algo"]).load(run / "model.zip", device="cpu")
     if (run / "vecnormalize.pkl").exists():
         env = VecNormalize.load(str(run / "vecnormalize.pkl"), env)
         env.training = False

@@ -246,20 +246,17 @@ def export(run: Path, out: Path | None = None) -> Path:
     import pickle
 
     import yaml
-    from stable_baselines3 import PPO, SAC
+
+    from .train import ALGOS, algo_class
 
     run = Path(run)
     if not (run / "model.zip").is_file() or not (run / "config.toml").is_file():
         raise ExportError(f"{run}: not a run folder (no model.zip and config.toml)")
     hp = yaml.safe_load((run / "hyperparams.yml").read_text()) if (run / "hyperparams.yml").exists() else {}
     algo = str(hp.get("algo", "ppo"))
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-    cls = algos.get(algo)
-    if cls is None:
-        raise ExportError(f"algo {algo!r}: the exporter handles ppo and sac")
-    model = cls.load(run / "model.zip", device="cpu")
+    if algo not in ALGOS:
+        raise ExportError(f"algo {algo!r}: the exporter handles {' and '.join(ALGOS)}")
+    model = algo_class(algo).load(run / "model.zip", device="cpu")
     vecnorm = None
     if (run / "vecnormalize.pkl").exists():
         with open(run / "vecnormalize.pkl", "rb") as f:
