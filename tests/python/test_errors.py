@@ -208,6 +208,8 @@ def test_a_zero_training_budget_is_refused_before_training(tmp_path) -> None:
     (["learning_rate:cos_1e-3"], "learning_rate"), (["clip_range_vf:lin_x"], "clip_range_vf"),
     (["n_timesteps:0"], "n_timesteps"), (["n_envs:abc"], "n_envs"),
     (["policy_kwargs:dict(activation_fn=ELU)"], "policy_kwargs"), (["policy:Bogus"], "policy"),
+    (["callback:tripod_gym.exploration.Nothing"], "callback"),
+    (["callback:[{'tripod_gym.exploration.NoiseCeiling':{'final_std':0}}]"], "callback"),
 ])
 def test_bad_hyperparameter_overrides_are_refused_before_training(tmp_path, items, field) -> None:
     """One line on stderr, exit 1, no run folder; with --debug, the ConfigError's traceback."""

@@ -61,7 +61,8 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
            "--record-episodes", "2",
            "--set", "sim_physics_dt_secs=2e-3",
            # rl-zoo3's overrides reach the model and the run's record.
-           "--hyperparams", "learning_rate:lin_1e-3", "n_epochs:2"]
+           "--hyperparams", "learning_rate:lin_1e-3", "n_epochs:2",
+           "callback:[{'tripod_gym.exploration.NoiseCeiling': {'final_std': 0.3}}]"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     for name in ("model.zip", "vecnormalize.pkl", "policy.onnx", "learning_curve.png",
@@ -87,6 +88,9 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     assert used["policy_kwargs"].startswith("dict("), "recorded as written, readable again"
     model = PPO.load(run / "model.zip", device="cpu")
     assert model.n_epochs == 2 and model.lr_schedule(0.5) == pytest.approx(5e-4)
+    # The callback entry ran: 4 rollouts, the last capped at 0.61 + (0.3 - 0.61) * 0.75.
+    assert used["callback"] == [{"tripod_gym.exploration.NoiseCeiling": {"final_std": 0.3}}]
+    assert float(model.policy.log_std.exp().max()) < 0.4
     ev = subprocess.run([sys.executable, "-m", "tripod_gym", "evaluate", str(run),
                          "--episodes", "3", "--n-envs", "3", "--record", str(tmp_path / "r.mcap")],
                         capture_output=True, text=True, timeout=600)
@@ -164,6 +168,49 @@ def test_hyperparameter_overrides_and_linear_schedules() -> None:
     with tempfile.TemporaryDirectory() as d:
         model.save(f"{d}/m.zip")
         assert PPO.load(f"{d}/m.zip", device="cpu").lr_schedule(0.5) == pytest.approx(5e-4)
+
+
+def test_noise_ceiling_narrows_the_exploration_to_its_final_std() -> None:
+    """The ``callback`` entry (rl-zoo3's format) builds NoiseCeiling; it caps every rollout's
+    action std by a line from the start std to `final_std` over the budget, and leaves a std
+    below the line learned."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from tripod_gym.errors import ConfigError
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import callbacks_from
+
+    (ceiling,) = callbacks_from([{"tripod_gym.exploration.NoiseCeiling": {"final_std": 0.2}}])
+    seen: list[tuple[float, float]] = []
+
+    class Probe(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            std = self.model.policy.log_std.detach().exp()
+            seen.append((self.model.num_timesteps / self.model._total_timesteps,
+                         float(std.max())))
+
+        def _on_step(self) -> bool:
+            return True
+
+    model = PPO("MlpPolicy", TripodVecEnv(2, task="walk", task_max_episode_steps=20),
+                n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu",
+                policy_kwargs={"log_std_init": 0.0})
+    with torch.no_grad():
+        model.policy.log_std[0] = -3.0  # one action already narrower than the final std
+    model.learn(320, callback=[ceiling, Probe()])
+    assert len(seen) == 10 and seen[0] == (0.0, pytest.approx(1.0))
+    for progress, std in seen:
+        assert std <= 1.0 + (0.2 - 1.0) * progress + 1e-6, seen
+    assert seen[-1][1] < 0.3
+    assert float(model.policy.log_std[0]) < np.log(0.2), "a learned std below the cap stays"
+    for bad in ("tripod_gym.exploration.Nothing", [{"tripod_gym.exploration.NoiseCeiling": 3}],
+                "collections.OrderedDict",
+                [{"tripod_gym.exploration.NoiseCeiling": {"final": 0.1}}],
+                [{"tripod_gym.exploration.NoiseCeiling": {"final_std": -1.0}}]):
+        with pytest.raises(ConfigError):
+            callbacks_from(bad)
 
 
 def test_train_sac_command(tmp_path) -> None:

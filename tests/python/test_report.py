@@ -26,6 +26,14 @@ def test_every_policy_meets_the_same_commands_and_the_numbers_hang_together() ->
             assert r["forward_velocity_rms_error_window_m_per_s"] <= r["forward_velocity_rms_error_m_per_s"] + 1e-12
             assert r["yaw_rate_rms_error_window_rad_per_s"] <= r["yaw_rate_rms_error_rad_per_s"] + 1e-12
             assert r["energy_j"] > 0
+            # The windowed error is its bias and spread, exactly.
+            for err, bias, spread in (("forward_velocity_rms_error_window_m_per_s",
+                                       "forward_velocity_window_bias_m_per_s",
+                                       "forward_velocity_window_spread_m_per_s"),
+                                      ("yaw_rate_rms_error_window_rad_per_s",
+                                       "yaw_rate_window_bias_rad_per_s",
+                                       "yaw_rate_window_spread_rad_per_s")):
+                assert np.isclose(r[err] ** 2, r[bias] ** 2 + r[spread] ** 2, rtol=1e-9)
     # Same seeds, same commands, whatever the policy.
     assert [r["command"] for r in zero["episodes"]] == [r["command"] for r in gait["episodes"]]
     assert len({tuple(r["command"]) for r in zero["episodes"]}) == 3
@@ -34,6 +42,8 @@ def test_every_policy_meets_the_same_commands_and_the_numbers_hang_together() ->
         assert abs(r["mean_forward_velocity_m_per_s"]) < 0.02
         assert np.isclose(r["forward_velocity_rms_error_window_m_per_s"],
                           abs(r["command"][0] - r["mean_forward_velocity_m_per_s"]), atol=0.02)
+        # ... all of it a bias: too slow by the command.
+        assert np.isclose(r["forward_velocity_window_bias_m_per_s"], -r["command"][0], atol=0.02)
     # The gait walks: more distance than standing still, and a finite energy per metre.
     assert gait["mean"]["distance_m"] > 5 * zero["mean"]["distance_m"]
     assert np.isfinite(gait["mean"]["energy_per_metre_j_per_m"])

@@ -297,7 +297,8 @@ def baselines_main(a: argparse.Namespace) -> None:
         r["config_overrides"] = overrides
     changed = f", config with {', '.join(a.set)}" if a.set else ""
     print(f"{a.episodes} episodes per policy, seeds {a.seed}..{a.seed + a.episodes - 1}{changed} "
-          f"(tracking errors: step by step and over 1 s windows; shares of each term's maximum)")
+          "(tracking errors: step by step and over 1 s windows; v bias: the mean of the 1 s "
+          "speed errors, + too fast; shares of each term's maximum)")
     print(format_table(reports))
     out.write_text(json.dumps(reports, indent=2))
     print(f"  per episode:       {out}")

@@ -10,7 +10,11 @@ deployment) with one env per episode, so episode ``k`` of every policy starts fr
   rate (heading frame);
 - tracking error, step by step (RMS over control steps) and over a gait-cycle window (RMS of
   the window means, 1 s windows: a statically walking tripod's speed and yaw swing within each
-  step, so the step-by-step error measures the gait's rhythm as much as its tracking);
+  step, so the step-by-step error measures the gait's rhythm as much as its tracking), and
+  that windowed error split into the mean of the window errors (the bias: signed, how much
+  too fast or too slow the episode walked) and their standard deviation (the spread), so
+  that ``rms_window^2 = bias^2 + spread^2``. A memoryless policy's speed error is mostly a
+  bias that varies with the command and the robot; its spread is the gait's own;
 - each positive reward term's share of its maximum (the term's sum over the steps divided by
   its weight times the steps);
 - a fall (terminated, not by a physics fault) and the electrical energy per metre travelled;
@@ -65,6 +69,7 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
     vy = ep.infos["lateral_velocity"][1:]
     w = ep.infos["yaw_rate"][1:]
     n = max(1, round(WINDOW_SECS / dt))
+    v_win, w_win = _windowed(v, n) - command[0], _windowed(w, n) - command[2]
     weights = config["task"]["weights"]
     shares = {}
     for term in POSITIVE_TERMS:
@@ -91,9 +96,13 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         "mean_lateral_velocity_m_per_s": float(vy.mean()),
         "mean_yaw_rate_rad_per_s": float(w.mean()),
         "forward_velocity_rms_error_m_per_s": _rms(v - command[0]),
-        "forward_velocity_rms_error_window_m_per_s": _rms(_windowed(v, n) - command[0]),
+        "forward_velocity_rms_error_window_m_per_s": _rms(v_win),
+        "forward_velocity_window_bias_m_per_s": float(v_win.mean()) if v_win.size else float("nan"),
+        "forward_velocity_window_spread_m_per_s": float(v_win.std()) if v_win.size else float("nan"),
         "yaw_rate_rms_error_rad_per_s": _rms(w - command[2]),
-        "yaw_rate_rms_error_window_rad_per_s": _rms(_windowed(w, n) - command[2]),
+        "yaw_rate_rms_error_window_rad_per_s": _rms(w_win),
+        "yaw_rate_window_bias_rad_per_s": float(w_win.mean()) if w_win.size else float("nan"),
+        "yaw_rate_window_spread_rad_per_s": float(w_win.std()) if w_win.size else float("nan"),
         "reward_share": shares,
         "fell": bool(ep.terminations[-1]) and not fault,
         "physics_fault": fault,
@@ -173,7 +182,7 @@ def baselines(run_or_policy: str, config_toml: str, episodes: int, seed: int,
 def format_table(reports: list[dict[str, Any]]) -> str:
     """The baseline table, one line per policy (means over its episodes)."""
     head = (f"{'policy':<28} {'return':>8} {'falls':>5} {'v err':>6} {'v err 1s':>8} "
-            f"{'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7} {'lifted':>6}")
+            f"{'v bias':>7} {'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7} {'lifted':>6}")
     lines = [head]
     for r in reports:
         m = r["mean"]
@@ -183,6 +192,7 @@ def format_table(reports: list[dict[str, Any]]) -> str:
             f"{name:<28} {m['return']:>8.1f} {m['falls']:>5} "
             f"{m['forward_velocity_rms_error_m_per_s']:>6.3f} "
             f"{m['forward_velocity_rms_error_window_m_per_s']:>8.3f} "
+            f"{m['forward_velocity_window_bias_m_per_s']:>+7.3f} "
             f"{m['yaw_rate_rms_error_rad_per_s']:>6.3f} {m['yaw_rate_rms_error_window_rad_per_s']:>8.3f} "
             f"{share.get('lin_vel_tracking', float('nan')):>9.2f} "
             f"{share.get('yaw_rate_tracking', float('nan')):>9.2f} "

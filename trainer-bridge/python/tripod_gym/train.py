@@ -92,7 +92,40 @@ def algo_class(algo: str) -> Any:
 
 
 #: Entries of the hyperparameter files that are not the algorithm's keywords (rl-zoo3's).
-ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "vec_env_wrapper", "env_kwargs")
+ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "vec_env_wrapper", "env_kwargs",
+            "callback")
+
+
+def callbacks_from(entry: Any) -> list[Any]:
+    """rl-zoo3's ``callback`` entry as callbacks: a dotted class name, or a list of them, each
+    either a name or a one-entry mapping from the name to its keywords
+    (``[{'tripod_gym.exploration.NoiseCeiling': {'final_std': 0.1}}]``)."""
+    import importlib
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    if entry is None:
+        return []
+    out = []
+    for item in entry if isinstance(entry, list) else [entry]:
+        name, kwargs = (next(iter(item.items())) if isinstance(item, dict) and len(item) == 1
+                        else (item, {}))
+        module, _, cls = str(name).rpartition(".")
+        try:
+            factory = getattr(importlib.import_module(module), cls)
+        except (ImportError, AttributeError, ValueError):
+            raise ConfigError(f"callback {item!r}: not an importable class, or a one-entry "
+                              "mapping from one to its keywords", field="callback") from None
+        if not isinstance(kwargs, dict):
+            raise ConfigError(f"callback {item!r}: its keywords are not a mapping", field="callback")
+        try:
+            callback = factory(**kwargs)
+        except TypeError as e:
+            raise ConfigError(f"callback {item!r}: {e}", field="callback") from None
+        if not isinstance(callback, BaseCallback):
+            raise ConfigError(f"callback {item!r}: not an SB3 BaseCallback", field="callback")
+        out.append(callback)
+    return out
 
 
 def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
@@ -257,6 +290,8 @@ def train(args: argparse.Namespace) -> Path:
     policy = hp.pop("policy", "MlpPolicy")
     wrapper_name = hp.pop("vec_env_wrapper", None)
     wrapper = vec_env_wrapper(wrapper_name)
+    callback_entry = hp.pop("callback", None)
+    zoo_callbacks = callbacks_from(callback_entry)
     # rl-zoo3's env_kwargs: config keywords for the env (under --set, which wins).
     env_kwargs = dict(_eval_kwargs(hp.pop("env_kwargs", None), "env_kwargs") or {})
     # What was used, as written (the run's hyperparams.yml): expressions and schedules.
@@ -282,6 +317,7 @@ def train(args: argparse.Namespace) -> Path:
     used = {"env_id": env_id, "algo": args.algo, "n_envs": n_envs, "n_timesteps": budget,
             "seed": args.seed, "policy": policy, "normalize": normalize,
             **({"vec_env_wrapper": wrapper_name} if wrapper_name else {}),
+            **({"callback": callback_entry} if callback_entry is not None else {}),
             **({"env_kwargs": repr(env_kwargs)} if env_kwargs else {}),
             **{k: written.get(k, repr(v) if k == "policy_kwargs" else v) for k, v in hp.items()}}
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
@@ -317,6 +353,7 @@ def train(args: argparse.Namespace) -> Path:
                            save_path=str(run / "checkpoints"), name_prefix="model",
                            save_vecnormalize=True),
         *extra_callbacks,
+        *zoo_callbacks,
         # After MirrorObsStats: its step-0 evaluation sees the mirror-symmetrised statistics.
         _fixed_set_eval(EvalCallback)(eval_env, eval_seed=args.seed + 10_000,
                                       n_eval_episodes=args.eval_episodes, eval_freq=eval_every,
