@@ -54,6 +54,11 @@ def _windowed(x: np.ndarray, n: int) -> np.ndarray:
     return x[: k * n].reshape(k, n).mean(axis=1)
 
 
+def _bias_spread(x: np.ndarray) -> tuple[float, float]:
+    """Mean and standard deviation of `x` (``rms^2 = mean^2 + std^2``); NaN when empty."""
+    return (float(x.mean()), float(x.std())) if x.size else (float("nan"), float("nan"))
+
+
 def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
     """One episode's row of the report (see the module docs)."""
     sim = config["sim"]
@@ -70,6 +75,7 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
     w = ep.infos["yaw_rate"][1:]
     n = max(1, round(WINDOW_SECS / dt))
     v_win, w_win = _windowed(v, n) - command[0], _windowed(w, n) - command[2]
+    (v_bias, v_spread), (w_bias, w_spread) = _bias_spread(v_win), _bias_spread(w_win)
     weights = config["task"]["weights"]
     shares = {}
     for term in POSITIVE_TERMS:
@@ -97,12 +103,12 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         "mean_yaw_rate_rad_per_s": float(w.mean()),
         "forward_velocity_rms_error_m_per_s": _rms(v - command[0]),
         "forward_velocity_rms_error_window_m_per_s": _rms(v_win),
-        "forward_velocity_window_bias_m_per_s": float(v_win.mean()) if v_win.size else float("nan"),
-        "forward_velocity_window_spread_m_per_s": float(v_win.std()) if v_win.size else float("nan"),
+        "forward_velocity_window_bias_m_per_s": v_bias,
+        "forward_velocity_window_spread_m_per_s": v_spread,
         "yaw_rate_rms_error_rad_per_s": _rms(w - command[2]),
         "yaw_rate_rms_error_window_rad_per_s": _rms(w_win),
-        "yaw_rate_window_bias_rad_per_s": float(w_win.mean()) if w_win.size else float("nan"),
-        "yaw_rate_window_spread_rad_per_s": float(w_win.std()) if w_win.size else float("nan"),
+        "yaw_rate_window_bias_rad_per_s": w_bias,
+        "yaw_rate_window_spread_rad_per_s": w_spread,
         "reward_share": shares,
         "fell": bool(ep.terminations[-1]) and not fault,
         "physics_fault": fault,

@@ -100,8 +100,6 @@ def callbacks_from(entry: Any) -> list[Any]:
     """rl-zoo3's ``callback`` entry as callbacks: a dotted class name, or a list of them, each
     either a name or a one-entry mapping from the name to its keywords
     (``[{'tripod_gym.exploration.NoiseCeiling': {'final_std': 0.1}}]``)."""
-    import importlib
-
     from stable_baselines3.common.callbacks import BaseCallback
 
     if entry is None:
@@ -110,12 +108,8 @@ def callbacks_from(entry: Any) -> list[Any]:
     for item in entry if isinstance(entry, list) else [entry]:
         name, kwargs = (next(iter(item.items())) if isinstance(item, dict) and len(item) == 1
                         else (item, {}))
-        module, _, cls = str(name).rpartition(".")
-        try:
-            factory = getattr(importlib.import_module(module), cls)
-        except (ImportError, AttributeError, ValueError):
-            raise ConfigError(f"callback {item!r}: not an importable class, or a one-entry "
-                              "mapping from one to its keywords", field="callback") from None
+        factory = _import_dotted(name, f"callback {item!r}: not an importable class, or a "
+                                 "one-entry mapping from one to its keywords", "callback")
         if not isinstance(kwargs, dict):
             raise ConfigError(f"callback {item!r}: its keywords are not a mapping", field="callback")
         try:
@@ -159,19 +153,25 @@ def parse_hyperparams(algo: str, items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _import_dotted(name: Any, error: str, field: str) -> Any:
+    """The object a dotted name (``module.attr``, as rl-zoo3 writes classes) names, or a
+    ConfigError with `error` for `field`."""
+    import importlib
+
+    module, _, attr = str(name).rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError, ValueError):
+        raise ConfigError(error, field=field) from None
+
+
 def vec_env_wrapper(name: Any) -> Any:
     """rl-zoo3's ``vec_env_wrapper`` entry (a dotted class name, e.g.
     ``tripod_gym.critic.CriticObs``) as the class; no entry: a pass-through."""
     if name is None:
         return lambda env: env
-    import importlib
-
-    module, _, cls = str(name).rpartition(".")
-    try:
-        return getattr(importlib.import_module(module), cls)
-    except (ImportError, AttributeError, ValueError):
-        raise ConfigError(f"vec_env_wrapper {name!r}: not an importable class",
-                          field="vec_env_wrapper") from None
+    return _import_dotted(name, f"vec_env_wrapper {name!r}: not an importable class",
+                          "vec_env_wrapper")
 
 
 def read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray]:
