@@ -12,6 +12,7 @@ use crate::config::{ActionBounds, EnvConfig};
 use crate::error::{Error, Result};
 use crate::motor::{ControlMode, Motor, MotorCommand};
 use crate::observation::{build_observation, ObservationLayout};
+use crate::odometry::LegOdometry;
 use crate::physics::{
     self, Backend, InitialState, JointDrive, PhysicsBackend, RobotState, StateDetail,
 };
@@ -161,6 +162,9 @@ pub struct TripodEnv {
     /// The last control step's position targets, rad (the rate limit's reference).
     position_targets_rad: [f64; NUM_JOINTS],
     readings: SensorReadings,
+    /// The leg-odometry estimator, on the nominal robot (what the robot runtime knows).
+    odometry: LegOdometry,
+    nominal_model: RobotModel,
     commands: VecDeque<[MotorCommand; NUM_JOINTS]>,
     elapsed_steps: usize,
     episode_running: bool,
@@ -224,6 +228,7 @@ impl TripodEnv {
             layout,
             motor: Motor::new(&cfg.motor, 1.0),
             target_height_m: cfg.task.resolved_target_height_m(&model),
+            nominal_model: model.clone(),
             model,
             episode,
             base_cfg: cfg,
@@ -233,6 +238,7 @@ impl TripodEnv {
             last_action: [0.0; NUM_JOINTS],
             position_targets_rad: [0.0; NUM_JOINTS],
             readings: SensorReadings::default(),
+            odometry: LegOdometry::default(),
             commands: VecDeque::new(),
             elapsed_steps: 0,
             episode_running: false,
@@ -378,6 +384,7 @@ impl TripodEnv {
         let state = self.physics.as_ref().expect("just built").state().clone();
         self.external_action = None;
         self.external_time_secs = state.time_secs;
+        self.odometry.reset();
         self.observe(&state);
         self.update_info(&state, 0.0);
         Ok(())
@@ -410,11 +417,21 @@ impl TripodEnv {
             state,
             &mut self.rng,
         );
+        if cfg.task.kind.task().leg_odometry() {
+            self.odometry.update(
+                &self.nominal_model,
+                &self.readings,
+                self.base_cfg.robot.foot_radius_m,
+                cfg.sim.control_dt_secs(),
+                cfg.task.tracking_window_secs,
+            );
+        }
         build_observation(
             cfg.task.kind,
             &self.readings,
             cfg.robot.nominal_pose_rad,
             &self.last_action,
+            &self.odometry,
             &self.task,
             &mut self.obs,
         );

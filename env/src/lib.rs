@@ -10,8 +10,9 @@
 //!   default servo class and the fit to the thesis's table 3.10;
 //! - [`physics`]: the narrow backend interface, the reduced-coordinate backend (default) and
 //!   the rapier3d backend;
-//! - [`sensors`], [`observation`]: what the robot measures and what the policy sees (shared
-//!   by simulation and robot);
+//! - [`sensors`], [`odometry`], [`observation`]: what the robot measures, the velocity it
+//!   estimates from that (leg odometry), and what the policy sees (shared by simulation and
+//!   robot);
 //! - [`task`]: stand, walk and lift-leg tasks, reward terms, episode ends;
 //! - [`randomization`]: domain randomisation;
 //! - [`env`], [`vec_env`]: one env, and N envs stepped with rayon into contiguous buffers;
@@ -39,6 +40,7 @@ pub mod error;
 pub mod model_export;
 pub mod motor;
 pub mod observation;
+pub mod odometry;
 pub mod physics;
 pub mod randomization;
 pub mod robot;

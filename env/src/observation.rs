@@ -1,9 +1,11 @@
 //! Observation layout and building, shared by the simulation and (later) the real robot:
-//! both produce [`SensorReadings`], and only readings, the last action and the task's
-//! command enter the observation. Nothing privileged (true height, true velocity) does.
+//! both produce [`SensorReadings`], and only readings, the last action, estimates made from
+//! readings alone ([`crate::odometry`]) and the task's command enter the observation. Nothing
+//! privileged (true height, true velocity) does.
 
 use serde::Serialize;
 
+use crate::odometry::LegOdometry;
 use crate::robot::{NUM_JOINTS, NUM_LEGS};
 use crate::sensors::SensorReadings;
 use crate::task::{TaskKind, TaskState};
@@ -51,6 +53,13 @@ impl ObservationLayout {
         push("leg_load", NUM_LEGS, "N");
         push("foot_contact", NUM_LEGS, "1 (0 or 1)");
         push("last_action", NUM_JOINTS, "1 (action space)");
+        if kind.task().leg_odometry() {
+            push(
+                "leg_odometry_velocity",
+                3,
+                "m/s, m/s, rad/s (heading frame: forward, lateral, yaw rate; low-passed)",
+            );
+        }
         if let Some((name, size, unit)) = kind.command_block() {
             push(name, size, unit);
         }
@@ -67,12 +76,14 @@ impl ObservationLayout {
 }
 
 /// Writes the observation for `readings` into `out` (length `layout.dim`, block order of
-/// [`ObservationLayout::for_task`]).
+/// [`ObservationLayout::for_task`]); `odometry` is the estimator the caller advanced with
+/// these readings (read only by tasks that observe it).
 pub fn build_observation(
     kind: TaskKind,
     readings: &SensorReadings,
     nominal_pose_rad: [f64; 3],
     last_action: &[f32; NUM_JOINTS],
+    odometry: &LegOdometry,
     task: &TaskState,
     out: &mut [f32],
 ) {
@@ -96,5 +107,8 @@ pub fn build_observation(
         .iter()
         .for_each(|c| put(if *c { 1.0 } else { 0.0 }));
     last_action.iter().for_each(|a| put(*a as f64));
+    if kind.task().leg_odometry() {
+        odometry.velocity().iter().for_each(|v| put(*v));
+    }
     kind.task().write_observation(task, &mut out[i..]);
 }

@@ -295,11 +295,13 @@ mod tests {
         let mut o = cfg.clone();
         o.motor.max_target_rate_rad_per_s = 16.0;
         assert_eq!(field_of(&o), "action_map.max_target_step_rad");
-        let mut stand = c.clone();
-        stand.observation_layout.pop();
+        // A layout one block short (the command's) names the first block it lacks.
+        let mut short = c.clone();
+        short.observation_layout.pop();
+        let missing = format!("observation_layout[{}]", short.observation_layout.len());
         assert!(matches!(
-            stand.check(&cfg),
-            Err(Error::ContractMismatch { field, .. }) if field == "observation_layout[7]"
+            short.check(&cfg),
+            Err(Error::ContractMismatch { field, .. }) if field == missing
         ));
     }
 

@@ -7,8 +7,9 @@
 //! pseudo-terminal); `tripod-driver` speaks to the wires.
 //!
 //! Every cycle, on absolute deadlines: read (one sync read of the servos, one read of the
-//! hub), the observation (through [`tripod_env::observation::build_observation`], as in
-//! simulation), the policy, the action map (the policy's own [`tripod_env::ActionMap`]),
+//! hub), the leg-odometry estimate (the env's [`tripod_env::odometry::LegOdometry`] on the
+//! readings, reset when Run starts), the observation (through
+//! [`tripod_env::observation::build_observation`], as in simulation), the policy, the action map (the policy's own [`tripod_env::ActionMap`]),
 //! safety (clamp to the joint limits, limit the rate, then the checks of
 //! [`safety::Monitor`]), write (one sync write). The states: Disarmed, Verify, Hold, Ramp,
 //! Run, SafeStop ([`safety::State`]); any fault latches SafeStop with torque off.

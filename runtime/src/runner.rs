@@ -10,6 +10,8 @@ use tripod_driver::bus::{BusReadings, RobotBus};
 use tripod_driver::clock::sleep_until;
 use tripod_driver::robot::RobotDescription;
 use tripod_env::observation::{build_observation, ObservationLayout};
+use tripod_env::odometry::LegOdometry;
+use tripod_env::robot::RobotModel;
 use tripod_env::sensors::SensorReadings;
 use tripod_env::task::TaskState;
 use tripod_env::{ActionMap, EnvConfig, NUM_JOINTS};
@@ -167,6 +169,10 @@ struct Loop<'a> {
     targets: [f64; NUM_JOINTS],
     last_action: [f32; NUM_JOINTS],
     last: SensorReadings,
+    /// Leg odometry on the robot's readings, as the simulation runs it (reset when Run
+    /// starts, advanced once per Run cycle).
+    odometry: LegOdometry,
+    model: RobotModel,
     task: TaskState,
     jitter: Vec<f64>,
     work: Vec<f64>,
@@ -191,6 +197,8 @@ impl<'a> Loop<'a> {
             targets: [0.0; NUM_JOINTS],
             last_action: [0.0; NUM_JOINTS],
             last: SensorReadings::default(),
+            odometry: LegOdometry::default(),
+            model: RobotModel::new(&cfg.robot),
             task: TaskState {
                 command: opts.command,
                 ..TaskState::default()
@@ -227,6 +235,7 @@ impl<'a> Loop<'a> {
             &self.last,
             self.map.nominal_pose_rad,
             &self.last_action,
+            &self.odometry,
             &self.task,
             out,
         );
@@ -378,9 +387,19 @@ impl<'a> Loop<'a> {
                             run_started = Some(cycle);
                             policy.reset();
                             self.last_action = [0.0; NUM_JOINTS];
+                            self.odometry.reset();
                         }
                     }
                     State::Run => {
+                        if self.cfg.task.kind.task().leg_odometry() {
+                            self.odometry.update(
+                                &self.model,
+                                &self.last,
+                                self.cfg.robot.foot_radius_m,
+                                self.dt,
+                                self.cfg.task.tracking_window_secs,
+                            );
+                        }
                         self.observation(&mut obs);
                         // The episode starts with the observation the first action is
                         // computed from; each action is logged with the one that follows it.

@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from tripod_gym._native import observation_layout
 from tripod_gym.datasets import load_episodes, read_info
 
 
@@ -45,8 +46,13 @@ def test_a_deployed_run_opens_with_load_episodes(tripod_bin, hil, tmp_path):
     steps = len(ep.actions)
     assert 90 <= steps <= 101
     obs = np.asarray(ep.observations)
-    assert obs.shape == (steps + 1, 42)
+    layout = {name: (offset, size) for name, offset, size, _ in observation_layout("walk")}
+    assert obs.shape == (steps + 1, sum(size for _, size in layout.values()))
     assert np.allclose(obs[:, -3:], [0.1, 0.0, 0.0])
+    # The runtime's leg odometry starts at rest with Run and reads the gait walking forward.
+    off, _ = layout["leg_odometry_velocity"]
+    assert np.abs(obs[0, off:off + 3]).max() < 0.01
+    assert obs[-1, off] > 0.005
     # Nothing measures reward or the simulator's ground truth on a robot.
     assert np.isnan(ep.rewards).all()
     assert np.isnan(ep.infos["base_x"]).all()

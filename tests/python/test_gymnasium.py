@@ -53,7 +53,8 @@ def test_spaces_follow_config() -> None:
     stand = tripod_gym.StandEnv()
     layout = tripod_gym._native.observation_layout("walk")
     assert walk.observation_space.shape == (sum(b[2] for b in layout),)
-    assert walk.observation_space.shape[0] == stand.observation_space.shape[0] + 3
+    # Walk adds its leg-odometry estimate and its command to Stand's blocks.
+    assert walk.observation_space.shape[0] == stand.observation_space.shape[0] + 6
     assert walk.action_space.shape == (9,) and walk.action_space.dtype == np.float32
     fast = tripod_gym.StandEnv(sim_physics_dt_secs=0.001, sim_control_decimation=10)
     assert fast.metadata["render_fps"] == 100

@@ -149,31 +149,13 @@ def test_golden_file_pins_the_format() -> None:
     meta_golden = {p.key: p.value for p in golden.metadata_props}
     assert meta_now.keys() == meta_golden.keys()
     # The embedded env config is TOML written by the config of its day: it must read as the
-    # same config today (rapier's knobs moved from [sim] into [sim.rapier] since).
+    # config today's exporter writes (scripts/regen-golden-policy.sh rewrites the file when
+    # the observation changes, as Walk's leg odometry did).
     key = "tripod_gym.env_config"
-    amap = "tripod_gym.action_map"
-    assert {k: v for k, v in meta_now.items() if k not in (key, amap)} == {
-        k: v for k, v in meta_golden.items() if k not in (key, amap)}
-    # The action map gained fields since (the target step limit); absent from the golden
-    # file, they read as their defaults, which are what today's default config writes.
-    now_map, golden_map = json.loads(meta_now[amap]), json.loads(meta_golden[amap])
-    assert {k: v for k, v in now_map.items() if k in golden_map} == golden_map
-    assert {k: v for k, v in now_map.items() if k not in golden_map} == {"max_target_step_rad": 0.0}
-    assert "solver_iterations" in meta_golden[key]
+    assert {k: v for k, v in meta_now.items() if k != key} == {
+        k: v for k, v in meta_golden.items() if k != key}
     now_cfg = tomllib.loads(meta_now[key])
     then_cfg = tomllib.loads(_native.normalize_config(tomllib.loads(meta_golden[key])))
-    # Walk's reward changed by design since (README "Learned gaits"): fields the golden file
-    # spells out keep its values, fields it lacks read as today's defaults.
-    written = tomllib.loads(meta_golden[key])["task"]
-    for field in ("yaw_rate_sigma_rad_per_s",):
-        assert then_cfg["task"][field] == written[field] != now_cfg["task"][field]
-        del then_cfg["task"][field], now_cfg["task"][field]
-    for weight in ("yaw_rate_tracking", "action_rate"):
-        assert then_cfg["task"]["weights"][weight] == written["weights"][weight]
-        del then_cfg["task"]["weights"][weight], now_cfg["task"]["weights"][weight]
-    for field in ("tracking_window_secs", "min_air_time_secs"):
-        assert field not in written and then_cfg["task"][field] == now_cfg["task"][field]
-    assert "air_time" not in written["weights"]
     assert now_cfg == then_cfg
 
 

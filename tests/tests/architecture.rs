@@ -190,6 +190,8 @@ fn the_env_layout_points_one_way() {
         ("env", "task"),
         ("config", "physics"),
         ("observation", "sensors"),
+        ("observation", "odometry"),
+        ("odometry", "sensors"),
     ] {
         assert!(deps(m).contains(d), "{m} should use {d}: {:?}", deps(m));
     }
@@ -199,6 +201,7 @@ fn the_env_layout_points_one_way() {
         "sensors",
         "env",
         "observation",
+        "odometry",
         "randomization",
     ] {
         assert!(
@@ -206,8 +209,15 @@ fn the_env_layout_points_one_way() {
             "physics uses {forbidden}"
         );
     }
-    for m in ["task", "sensors", "randomization"] {
+    for m in ["task", "sensors", "randomization", "odometry"] {
         assert!(!deps(m).contains("config"), "{m} uses config");
+    }
+    // The estimator sees readings and the robot model only: nothing privileged.
+    for privileged in ["physics", "task", "env"] {
+        assert!(
+            !deps("odometry").contains(privileged),
+            "odometry uses {privileged}"
+        );
     }
 }
 

@@ -294,6 +294,17 @@ fn deployed_gait_walks_on_the_hil_robot_as_in_simulation() {
         joints.rms_replay < 0.05 && joints.rms_replay < 0.25 * joints.rms_standing,
         "{joints:?}"
     );
+    // The runtime's leg odometry (its own estimator, on the robot's readings) reads what the
+    // simulation's reads on the replay, and not what it reads standing still.
+    let odometry = r
+        .blocks
+        .iter()
+        .find(|b| b.name == "leg_odometry_velocity")
+        .expect("walk observes leg odometry");
+    assert!(
+        odometry.rms_replay < 0.5 * odometry.rms_standing,
+        "{odometry:?}"
+    );
     // Nothing to re-simulate: replay refuses, and says what to use.
     let rec = tripod_datasets::read_recording(&log).unwrap();
     let err = tripod_datasets::replay_episode(&rec, episodes[0].episode_id, None).unwrap_err();

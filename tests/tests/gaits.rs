@@ -135,3 +135,55 @@ fn kick_and_swing_walks_forward_without_falling_on_both_engines() {
     // Measured engine gap: about 9% (a dynamic gait feels the engines' friction more).
     walks_forward_without_falling_on_both_engines(GaitKind::KickAndSwing);
 }
+
+/// Walk's `leg_odometry_velocity` block, the estimate the policy tracks with, follows the
+/// low-passed true velocity the reward scores, on both engines, with the default (noisy,
+/// quantised) sensors: the scripted gait plants its feet, which the estimator assumes.
+#[test]
+fn leg_odometry_tracks_the_filtered_velocity_of_a_scripted_walk() {
+    for backend in BACKENDS {
+        let mut cfg = EnvConfig::default();
+        cfg.sim.backend = backend;
+        cfg.task.kind = TaskKind::Walk;
+        cfg.task.max_episode_steps = 100_000;
+        let mut gait = ScriptedGait::new(&cfg, fixed_step(GaitKind::ShiftAndLift)).unwrap();
+        let steps = (SECS / cfg.sim.control_dt_secs()).round() as usize;
+        let mut env = TripodEnv::new(cfg).unwrap();
+        let block = env
+            .observation_layout()
+            .block("leg_odometry_velocity")
+            .unwrap()
+            .offset;
+        let mut obs = vec![0.0; env.observation_dim()];
+        let mut terms = vec![0.0; env.reward_terms().len()];
+        env.reset(Some(5), &mut obs).unwrap();
+        gait.reset();
+        let (mut err2, mut true_sum, mut est_sum, mut n) = ([0.0; 3], 0.0, 0.0, 0.0);
+        for t in 0..steps {
+            let out = env
+                .step(&gait.act(Some(&obs)), &mut obs, &mut terms)
+                .unwrap();
+            assert!(!out.terminated, "{backend:?}");
+            // After the filter's start-up (2 s, four time constants).
+            if t >= steps / 5 {
+                let truth = env.task_state().filtered_velocity;
+                for k in 0..3 {
+                    err2[k] += (f64::from(obs[block + k]) - truth[k]).powi(2);
+                }
+                true_sum += truth[0];
+                est_sum += f64::from(obs[block]);
+                n += 1.0;
+            }
+        }
+        let rms = err2.map(|e| (e / n).sqrt());
+        let (v_true, v_est) = (true_sum / n, est_sum / n);
+        assert!(v_true > 0.02, "{backend:?}: the gait walks ({v_true} m/s)");
+        // Within 15% of the mean speed; the yaw rate to the gyro's noise.
+        assert!(
+            (v_est - v_true).abs() < 0.15 * v_true && rms[0] < 0.3 * v_true,
+            "{backend:?}: forward {v_est:.4} against {v_true:.4} m/s, rms {rms:?}"
+        );
+        assert!(rms[1] < 0.3 * v_true, "{backend:?}: lateral rms {rms:?}");
+        assert!(rms[2] < 0.01, "{backend:?}: yaw-rate rms {rms:?}");
+    }
+}

@@ -22,6 +22,7 @@
 //! | `lin_vel_tracking` | `w_lin exp(-abs(v̄_xy - c_xy)^2 / sigma_v^2)`, `v̄_xy` the heading-frame velocity low-passed over `tracking_window_secs` | walk |
 //! | `yaw_rate_tracking` | `w_yaw exp(-(w̄_z - c_yaw)^2 / sigma_w^2)`, `w̄_z` the yaw rate low-passed alike | walk |
 //! | `air_time` | `-w_air sum over feet touching down of max(t_min - t_air, 0)`, `t_air` the time the foot was off the ground, s | walk |
+//! | `foot_slip` | `-w_slip sum over feet in contact of abs(v_foot_xy)`, the feet's horizontal speed, m/s | walk |
 //! | `foot_clearance` | `w_clear min(z_foot - r_foot, h_lift) / h_lift`, lifted foot | lift-leg |
 //! | `support` | `w_support (feet in contact among the other two) / 2` | lift-leg |
 //! | `ctrl` | `-w_ctrl mean(a^2)` | all |
@@ -52,6 +53,11 @@ pub mod walk;
 pub trait Task: Sync {
     /// The task's observation block after the common ones: (name, size, unit), or `None`.
     fn command_block(&self) -> Option<(&'static str, usize, &'static str)>;
+    /// Whether the observation holds the leg-odometry estimate ([`crate::odometry`]), before
+    /// the command block (default: no).
+    fn leg_odometry(&self) -> bool {
+        false
+    }
     /// Samples the episode's task variables at reset.
     fn sample(&self, cfg: &TaskConfig, rng: &mut dyn RngCore) -> TaskState;
     /// Writes the task's observation block (length of [`Task::command_block`]).
@@ -238,6 +244,8 @@ pub struct RewardWeights {
     /// Steps shorter than `min_air_time_secs`, per second short at each touchdown, 1/s
     /// (default: 20).
     pub air_time: f64,
+    /// Horizontal speed of the feet in contact, s/m (default: 1.0).
+    pub foot_slip: f64,
     /// Lifted foot's clearance (default: 2.0).
     pub foot_clearance: f64,
     /// Support feet in contact (default: 0.5).
@@ -259,6 +267,7 @@ impl Default for RewardWeights {
             lin_vel_tracking: 2.0,
             yaw_rate_tracking: 1.0,
             air_time: 20.0,
+            foot_slip: 1.0,
             foot_clearance: 2.0,
             support: 0.5,
             ctrl: 0.02,

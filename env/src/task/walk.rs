@@ -3,7 +3,9 @@
 //! Command `c = (c_x, c_y, c_yaw)`: forward and lateral velocity in the heading frame (m/s)
 //! and yaw rate (rad/s), each uniform in its configured range; it is the observation's
 //! `command` block. Reward: `alive`, `lin_vel_tracking`, `yaw_rate_tracking`, `upright`,
-//! `height`, `air_time`, `ctrl`, `action_rate`, `energy` (formulas in [`super`]).
+//! `height`, `air_time`, `foot_slip`, `ctrl`, `action_rate`, `energy` (formulas in [`super`]).
+//! The observation adds the leg-odometry estimate of the filtered velocity
+//! (`leg_odometry_velocity`, [`crate::odometry`]) before the command.
 //!
 //! What tracking means: the tripod walks statically, one foot in the air at a time, and its
 //! body surges and turns within each step while the swing leg moves. Its instantaneous
@@ -61,6 +63,18 @@ pub fn air_time(inp: &RewardInputs) -> f64 {
     -inp.cfg.weights.air_time * short
 }
 
+/// `foot_slip`: `-w_slip sum_f |v_f,xy|` over the feet in contact (Isaac Lab's
+/// `feet_slide`). Without it the learned walk drags its stance feet: loaded feet slid at a
+/// third of the body's speed, which the leg odometry (it assumes planted feet) reads as a
+/// slower walk, and a gait that slides depends on the friction it trained on.
+pub fn foot_slip(inp: &RewardInputs) -> f64 {
+    let slip: f64 = (0..NUM_LEGS)
+        .filter(|f| inp.foot_contact[*f])
+        .map(|f| inp.state.foot_vel_in_world_m_per_s[f].xy().norm())
+        .sum();
+    -inp.cfg.weights.foot_slip * slip
+}
+
 /// The heading-frame velocity and yaw rate of `state`, the quantities the filter averages.
 pub fn planar_velocity(state: &RobotState) -> [f64; 3] {
     let v = heading_frame_velocity(state);
@@ -70,6 +84,12 @@ pub fn planar_velocity(state: &RobotState) -> [f64; 3] {
 impl Task for Walk {
     fn command_block(&self) -> Option<(&'static str, usize, &'static str)> {
         Some(("command", 3, "m/s, m/s, rad/s (forward, lateral, yaw rate)"))
+    }
+
+    /// The policy tracks a velocity the sensors do not measure: it sees the leg-odometry
+    /// estimate of the filtered velocity the tracking terms score.
+    fn leg_odometry(&self) -> bool {
+        true
     }
 
     /// The three uniform draws come first and the share draw after them, only when a share
@@ -147,6 +167,7 @@ impl Task for Walk {
         out.push("upright", terms::upright(inp));
         out.push("height", terms::height(inp));
         out.push("air_time", air_time(inp));
+        out.push("foot_slip", foot_slip(inp));
         terms::push_effort(inp, out);
     }
 }
@@ -155,6 +176,27 @@ impl Task for Walk {
 mod tests {
     use super::super::test_support::{check, inputs, state};
     use super::*;
+
+    #[test]
+    fn foot_slip_sums_the_horizontal_speed_of_the_feet_in_contact() {
+        let cfg = TaskConfig::default();
+        let task = TaskState::default();
+        let mut s = state();
+        s.foot_vel_in_world_m_per_s = [
+            nalgebra::Vector3::new(0.03, -0.04, 0.5),
+            nalgebra::Vector3::new(1.0, 1.0, 0.0),
+            nalgebra::Vector3::new(0.0, 0.02, -0.3),
+        ];
+        // Contacts [true, false, true]: the lifted foot's swing and every vertical speed
+        // are free.
+        let inp = inputs(&cfg, &task, &s);
+        let want = -cfg.weights.foot_slip * (0.05 + 0.02);
+        assert!(
+            (foot_slip(&inp) - want).abs() < 1e-12,
+            "{}",
+            foot_slip(&inp)
+        );
+    }
 
     #[test]
     fn tracking_terms_follow_their_formulas() {
@@ -182,6 +224,7 @@ mod tests {
                 ("upright", terms::upright(&inp)),
                 ("height", terms::height(&inp)),
                 ("air_time", 0.0),
+                ("foot_slip", foot_slip(&inp)),
                 ("ctrl", terms::ctrl(&inp)),
                 ("action_rate", terms::action_rate(&inp)),
                 ("energy", terms::energy(&inp)),

@@ -92,8 +92,13 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Observation space
     ``Box(-inf, inf, (n,), float32)``, built only from what the real robot measures
-    (encoders, IMU, weight cells, foot contacts), the last action and the task command;
-    privileged state (true height, velocity) is in ``info`` only:
+    (encoders, IMU, weight cells, foot contacts), estimates made from those readings alone,
+    the last action and the task command; privileged state (true height, velocity) is in
+    ``info`` only. Walk's ``leg_odometry_velocity`` is the platform velocity and yaw rate
+    from leg odometry (each foot in contact taken as planted, the legs' kinematics and the
+    gyro, weighted by the feet's normal forces, levelled with the gravity reading), low-passed
+    as the tracking terms' filter, on the nominal robot model; the robot runtime computes the
+    same from its readings:
 
     {observation_table}
 
@@ -112,6 +117,7 @@ class TripodEnv(Recordable, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | lin_vel_tracking | ``w_lin exp(-abs(v̄_xy - c_xy)^2 / sigma_v^2)``, heading frame, ``v̄`` low-passed (below) | 2.0 | walk |
     | yaw_rate_tracking | ``w_yaw exp(-(w̄_z - c_yaw)^2 / sigma_w^2)``, ``w̄`` low-passed | 1.0 | walk |
     | air_time | ``-w_air sum max(t_min - t_air, 0)`` over the feet touching down | 20 1/s | walk |
+    | foot_slip | ``-w_slip sum abs(v_foot_xy)`` over the feet in contact (horizontal speed) | 1.0 s/m | walk |
     | foot_clearance | ``w_clear min(z_foot - r_foot, h_lift) / h_lift`` (lifted foot) | 2.0 | lift-leg |
     | support | ``w_support (support feet in contact) / 2`` | 0.5 | lift-leg |
     | ctrl | ``-w_ctrl mean(a^2)`` | 0.02 | all |

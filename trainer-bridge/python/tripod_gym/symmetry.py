@@ -45,6 +45,7 @@ _VECTOR_SIGNS = {
     "command": (1.0, -1.0, -1.0),
     "filtered_velocity": (1.0, -1.0, -1.0),
     "base_velocity": (1.0, -1.0, -1.0),
+    "leg_odometry_velocity": (1.0, -1.0, -1.0),
 }
 #: Per-entry signs of the other blocks that reflecting y leaves in place.
 _SCALAR_BLOCKS = {"base_height": (1.0,)}

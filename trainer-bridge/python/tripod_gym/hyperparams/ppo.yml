@@ -23,7 +23,8 @@ tripod_gym/Walk-v0:
   n_envs: 16
   # 2M, not 1.5M: the speed error over 1 s windows fell from 0.019-0.021 to 0.017-0.019 m/s
   # (seed 0, three held-out seed sets) and from 0.021 to 0.017 (seed 1); seed 2 stayed at
-  # 0.023-0.024. 465 s of training on the 2026-12-24 machine (README "Learned gaits").
+  # 0.023-0.024. With leg odometry in the observation: 0.016 on seeds 0 and 2, 433-454 s of
+  # training on the 2026-12-24 machine (README "Learned gaits").
   n_timesteps: !!float 2e6
   # Mirror-symmetric by construction (tripod_gym.symmetry.MirrorPolicy; tripod_gym's train
   # resolves the name): a plain MLP learned to turn one way only.
@@ -51,9 +52,10 @@ tripod_gym/Walk-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  # log_std_init -1.0 (noise std 0.37) was measured: higher return on reduced and rapier, but
-  # 46-48% lower on MuJoCo against 31% (README "Learned gaits"), so -0.5 stays.
-  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  # log_std_init -1.0 (noise std 0.37, not 0.61): with the leg-odometry observation, -0.5's
+  # deterministic policy ran 0.12 m/s too fast at 100k steps and the learning curve fell 34-47%
+  # below its start; -1.0 kept it within 7-23% over the first 400k (README "Learned gaits").
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 tripod_gym/LiftLeg-v0:
   n_envs: 16
