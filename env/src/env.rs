@@ -162,9 +162,9 @@ pub struct TripodEnv {
     /// The last control step's position targets, rad (the rate limit's reference).
     position_targets_rad: [f64; NUM_JOINTS],
     readings: SensorReadings,
-    /// The leg-odometry estimator, on the nominal robot (what the robot runtime knows).
-    odometry: LegOdometry,
-    nominal_model: RobotModel,
+    /// The leg-odometry estimator on the nominal robot (what the robot runtime knows), for
+    /// the tasks that observe it.
+    odometry: Option<LegOdometry>,
     commands: VecDeque<[MotorCommand; NUM_JOINTS]>,
     elapsed_steps: usize,
     episode_running: bool,
@@ -222,13 +222,19 @@ impl TripodEnv {
         let layout = ObservationLayout::for_task(cfg.task.kind);
         let model = RobotModel::new(&cfg.robot);
         let episode = EpisodeParams::new(&cfg, None);
+        let odometry = cfg.task.kind.task().leg_odometry().then(|| {
+            LegOdometry::new(
+                &cfg.robot,
+                cfg.sim.control_dt_secs(),
+                cfg.task.tracking_window_secs,
+            )
+        });
         Ok(Self {
             num_reward_terms: cfg.task.kind.reward_terms().len(),
             obs: vec![0.0; layout.dim],
             layout,
             motor: Motor::new(&cfg.motor, 1.0),
             target_height_m: cfg.task.resolved_target_height_m(&model),
-            nominal_model: model.clone(),
             model,
             episode,
             base_cfg: cfg,
@@ -238,7 +244,7 @@ impl TripodEnv {
             last_action: [0.0; NUM_JOINTS],
             position_targets_rad: [0.0; NUM_JOINTS],
             readings: SensorReadings::default(),
-            odometry: LegOdometry::default(),
+            odometry,
             commands: VecDeque::new(),
             elapsed_steps: 0,
             episode_running: false,
@@ -384,7 +390,9 @@ impl TripodEnv {
         let state = self.physics.as_ref().expect("just built").state().clone();
         self.external_action = None;
         self.external_time_secs = state.time_secs;
-        self.odometry.reset();
+        if let Some(odometry) = &mut self.odometry {
+            odometry.reset();
+        }
         self.observe(&state);
         self.update_info(&state, 0.0);
         Ok(())
@@ -417,21 +425,15 @@ impl TripodEnv {
             state,
             &mut self.rng,
         );
-        if cfg.task.kind.task().leg_odometry() {
-            self.odometry.update(
-                &self.nominal_model,
-                &self.readings,
-                self.base_cfg.robot.foot_radius_m,
-                cfg.sim.control_dt_secs(),
-                cfg.task.tracking_window_secs,
-            );
+        if let Some(odometry) = &mut self.odometry {
+            odometry.update(&self.readings);
         }
         build_observation(
             cfg.task.kind,
             &self.readings,
             cfg.robot.nominal_pose_rad,
             &self.last_action,
-            &self.odometry,
+            self.odometry.as_ref(),
             &self.task,
             &mut self.obs,
         );

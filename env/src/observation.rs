@@ -83,10 +83,11 @@ pub fn build_observation(
     readings: &SensorReadings,
     nominal_pose_rad: [f64; 3],
     last_action: &[f32; NUM_JOINTS],
-    odometry: &LegOdometry,
+    odometry: Option<&LegOdometry>,
     task: &TaskState,
     out: &mut [f32],
 ) {
+    debug_assert_eq!(odometry.is_some(), kind.task().leg_odometry());
     let mut i = 0;
     let mut put = |v: f64| {
         out[i] = v as f32;
@@ -107,7 +108,7 @@ pub fn build_observation(
         .iter()
         .for_each(|c| put(if *c { 1.0 } else { 0.0 }));
     last_action.iter().for_each(|a| put(*a as f64));
-    if kind.task().leg_odometry() {
+    if let Some(odometry) = odometry {
         odometry.velocity().iter().for_each(|v| put(*v));
     }
     kind.task().write_observation(task, &mut out[i..]);

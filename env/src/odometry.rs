@@ -21,22 +21,50 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::robot::{RobotModel, NUM_LEGS};
+use crate::robot::{RobotConfig, RobotModel, NUM_LEGS};
 use crate::sensors::SensorReadings;
 
 /// Step of the central difference along `qdot`, s: small against a joint's travel per
 /// second, large against rounding.
 const DIFF_SECS: f64 = 1e-4;
 
-/// The leg-odometry estimator's state: its low-passed output.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// The gain of a first-order low-pass of time constant `tau_secs` over a step of `dt_secs`
+/// held input: `v̄ += gain (v - v̄)` with `gain = 1 - exp(-dt / tau)`, exact for a signal
+/// held over the step; `tau = 0` passes the input through (gain 1).
+pub fn low_pass_gain(dt_secs: f64, tau_secs: f64) -> f64 {
+    if tau_secs > 0.0 {
+        1.0 - (-dt_secs / tau_secs).exp()
+    } else {
+        1.0
+    }
+}
+
+/// The leg-odometry estimator: the robot model it reads the legs with, and its low-passed
+/// output.
+#[derive(Clone, Debug)]
 pub struct LegOdometry {
+    model: RobotModel,
+    foot_radius_m: f64,
+    /// [`low_pass_gain`] of the control period and the tracking window.
+    gain: f64,
     /// Forward and lateral velocity in the heading frame (m/s) and yaw rate (rad/s),
     /// low-passed (zero at reset).
     filtered: [f64; 3],
 }
 
 impl LegOdometry {
+    /// An estimator at rest for `robot` (the nominal robot: what the runtime knows), advanced
+    /// once per control period of `dt_secs` and low-passed with time constant `tau_secs`
+    /// (Walk's tracking window).
+    pub fn new(robot: &RobotConfig, dt_secs: f64, tau_secs: f64) -> Self {
+        Self {
+            model: RobotModel::new(robot),
+            foot_radius_m: robot.foot_radius_m,
+            gain: low_pass_gain(dt_secs, tau_secs),
+            filtered: [0.0; 3],
+        }
+    }
+
     /// Back to rest (an episode's, or a run's, start).
     pub fn reset(&mut self) {
         self.filtered = [0.0; 3];
@@ -94,24 +122,12 @@ impl LegOdometry {
         (planar, yaw_rate)
     }
 
-    /// Advances the filter by one control step of `dt_secs` with time constant `tau_secs`
-    /// (Walk's `v̄ += (1 - exp(-dt / tau)) (v - v̄)`; `tau = 0` passes the estimate through).
-    /// With no foot in contact the planar velocity is held; the yaw rate always follows the
-    /// gyro (the learned walk spends steps with no foot loaded).
-    pub fn update(
-        &mut self,
-        model: &RobotModel,
-        readings: &SensorReadings,
-        foot_radius_m: f64,
-        dt_secs: f64,
-        tau_secs: f64,
-    ) {
-        let (planar, yaw_rate) = Self::instantaneous(model, readings, foot_radius_m);
-        let gain = if tau_secs > 0.0 {
-            1.0 - (-dt_secs / tau_secs).exp()
-        } else {
-            1.0
-        };
+    /// Advances the filter by one control step on this step's readings (Walk's low-pass,
+    /// [`low_pass_gain`]). With no foot in contact the planar velocity is held; the yaw rate
+    /// always follows the gyro (the learned walk spends steps with no foot loaded).
+    pub fn update(&mut self, readings: &SensorReadings) {
+        let (planar, yaw_rate) = Self::instantaneous(&self.model, readings, self.foot_radius_m);
+        let gain = self.gain;
         if let Some(v) = planar {
             for (f, v) in self.filtered.iter_mut().zip(v) {
                 *f += gain * (v - *f);
@@ -124,7 +140,6 @@ impl LegOdometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::RobotConfig;
 
     fn standing(model: &RobotModel) -> SensorReadings {
         let nominal = model.config().nominal_pose_rad;
@@ -175,14 +190,16 @@ mod tests {
         r.imu_angvel_in_base_rad_per_s = [0.0, 0.0, 0.2];
         // Joints still, platform turning: the feet would have to move; read as a yaw rate
         // and the -omega x p sweep, which averages to ~0 over the three symmetric feet.
-        let mut odo = LegOdometry::default();
         let (dt, tau) = (0.02, 0.5);
-        odo.update(&model, &r, 0.0, dt, tau);
+        let mut odo = LegOdometry::new(model.config(), dt, tau);
+        odo.update(&r);
         let gain = 1.0 - (-dt / tau).exp();
+        assert_eq!(low_pass_gain(dt, tau), gain);
+        assert_eq!(low_pass_gain(dt, 0.0), 1.0);
         assert!((odo.velocity()[2] - gain * 0.2).abs() < 1e-12);
         let before = odo.velocity();
         r.foot_contact = [false; NUM_LEGS];
-        odo.update(&model, &r, 0.0, dt, tau);
+        odo.update(&r);
         // In the air: the planar velocity held, the yaw rate still following the gyro.
         assert_eq!(odo.velocity()[..2], before[..2]);
         let yaw = before[2] + gain * (0.2 - before[2]);

@@ -11,7 +11,6 @@ use tripod_driver::clock::sleep_until;
 use tripod_driver::robot::RobotDescription;
 use tripod_env::observation::{build_observation, ObservationLayout};
 use tripod_env::odometry::LegOdometry;
-use tripod_env::robot::RobotModel;
 use tripod_env::sensors::SensorReadings;
 use tripod_env::task::TaskState;
 use tripod_env::{ActionMap, EnvConfig, NUM_JOINTS};
@@ -170,9 +169,8 @@ struct Loop<'a> {
     last_action: [f32; NUM_JOINTS],
     last: SensorReadings,
     /// Leg odometry on the robot's readings, as the simulation runs it (reset when Run
-    /// starts, advanced once per Run cycle).
-    odometry: LegOdometry,
-    model: RobotModel,
+    /// starts, advanced once per Run cycle), for the tasks that observe it.
+    odometry: Option<LegOdometry>,
     task: TaskState,
     jitter: Vec<f64>,
     work: Vec<f64>,
@@ -197,8 +195,13 @@ impl<'a> Loop<'a> {
             targets: [0.0; NUM_JOINTS],
             last_action: [0.0; NUM_JOINTS],
             last: SensorReadings::default(),
-            odometry: LegOdometry::default(),
-            model: RobotModel::new(&cfg.robot),
+            odometry: cfg.task.kind.task().leg_odometry().then(|| {
+                LegOdometry::new(
+                    &cfg.robot,
+                    cfg.sim.control_dt_secs(),
+                    cfg.task.tracking_window_secs,
+                )
+            }),
             task: TaskState {
                 command: opts.command,
                 ..TaskState::default()
@@ -235,7 +238,7 @@ impl<'a> Loop<'a> {
             &self.last,
             self.map.nominal_pose_rad,
             &self.last_action,
-            &self.odometry,
+            self.odometry.as_ref(),
             &self.task,
             out,
         );
@@ -387,18 +390,14 @@ impl<'a> Loop<'a> {
                             run_started = Some(cycle);
                             policy.reset();
                             self.last_action = [0.0; NUM_JOINTS];
-                            self.odometry.reset();
+                            if let Some(odometry) = &mut self.odometry {
+                                odometry.reset();
+                            }
                         }
                     }
                     State::Run => {
-                        if self.cfg.task.kind.task().leg_odometry() {
-                            self.odometry.update(
-                                &self.model,
-                                &self.last,
-                                self.cfg.robot.foot_radius_m,
-                                self.dt,
-                                self.cfg.task.tracking_window_secs,
-                            );
+                        if let Some(odometry) = &mut self.odometry {
+                            odometry.update(&self.last);
                         }
                         self.observation(&mut obs);
                         // The episode starts with the observation the first action is

@@ -62,6 +62,8 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
            "--set", "sim_physics_dt_secs=2e-3",
            # rl-zoo3's overrides reach the model and the run's record.
            "--hyperparams", "learning_rate:lin_1e-3", "n_epochs:2",
+           # The cap below starts from the policy's std: 0.61 here.
+           "policy_kwargs:dict(log_std_init=-0.5, net_arch=[64, 64])",
            "callback:[{'tripod_gym.exploration.NoiseCeiling': {'final_std': 0.3}}]"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -211,6 +213,12 @@ def test_noise_ceiling_narrows_the_exploration_to_its_final_std() -> None:
                 [{"tripod_gym.exploration.NoiseCeiling": {"final_std": -1.0}}]):
         with pytest.raises(ConfigError):
             callbacks_from(bad)
+    # gSDE's log_std is the std of its noise weights: capping it would mean something else.
+    (ceiling,) = callbacks_from([{"tripod_gym.exploration.NoiseCeiling": {"final_std": 0.2}}])
+    sde = PPO("MlpPolicy", TripodVecEnv(2, task="walk", task_max_episode_steps=20), use_sde=True,
+              n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    with pytest.raises(ConfigError, match="gSDE"):
+        sde.learn(32, callback=[ceiling])
 
 
 def test_train_sac_command(tmp_path) -> None:

@@ -103,3 +103,36 @@ def test_the_critic_blocks_mirror_with_the_observation() -> None:
         assert np.abs(maps.mirror_obs(obs) - obs_m).max() <= 1e-5 * max(1.0, np.abs(obs_m).max())
     # The critic's lateral velocity and yaw rate moved, so their signs were tested.
     assert np.abs(obs[0, d - 7:][[1, 2, 4, 5]]).max() > 1e-3
+
+
+def test_the_mirror_policy_explores_with_gsde() -> None:
+    """Walk's PPO explores with gSDE (hyperparams/ppo.yml): the mirror policy's noise reads
+    one branch's latent, the mean stays mirror-equivariant, the noise is a function of the
+    state held between redraws, and a PPO update runs."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3 import PPO
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.symmetry import MirrorPolicy
+
+    env = TripodVecEnv(2, config=build_config("walk", task_max_episode_steps=50))
+    model = PPO(MirrorPolicy, env, use_sde=True, sde_sample_freq=4, n_steps=32, batch_size=32,
+                n_epochs=1, seed=0, device="cpu",
+                policy_kwargs=dict(mirror_task="walk", log_std_init=-2.0, net_arch=[16]))
+    model.learn(64)
+    policy = model.policy
+    maps = policy.maps
+    obs = torch.as_tensor(np.random.default_rng(1).normal(size=(64, maps.obs_index.size)),
+                          dtype=torch.float32)
+    with torch.no_grad():
+        mean = policy.get_distribution(obs).mode().numpy()
+        mean_m = policy.get_distribution(torch.as_tensor(maps.mirror_obs(obs.numpy()))).mode().numpy()
+        assert np.abs(maps.mirror_action(mean) - mean_m).max() <= 1e-5
+        policy.reset_noise(len(obs))
+        a = policy.get_distribution(obs).sample().numpy()
+        again = policy.get_distribution(obs).sample().numpy()
+        _, log_prob, _ = policy.evaluate_actions(obs, torch.as_tensor(a))
+    # gSDE: the same state and weights give the same noise; it is not zero.
+    assert np.array_equal(a, again)
+    assert np.abs(a - mean).max() > 1e-4
+    assert torch.isfinite(log_prob).all()

@@ -20,6 +20,7 @@
 
 use rand::RngCore;
 
+use crate::odometry::low_pass_gain;
 use crate::physics::RobotState;
 use crate::robot::NUM_LEGS;
 
@@ -139,12 +140,7 @@ impl Task for Walk {
                 task.foot_air_secs[f] += dt_secs;
             }
         }
-        let tau = cfg.tracking_window_secs;
-        let gain = if tau > 0.0 {
-            1.0 - (-dt_secs / tau).exp()
-        } else {
-            1.0
-        };
+        let gain = low_pass_gain(dt_secs, cfg.tracking_window_secs);
         for (f, v) in task
             .filtered_velocity
             .iter_mut()

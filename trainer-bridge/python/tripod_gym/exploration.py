@@ -48,6 +48,9 @@ class NoiseCeiling(BaseCallback):  # type: ignore[misc]
         return self.start_std + (self.final_std - self.start_std) * p
 
     def _on_training_start(self) -> None:
+        if getattr(self.model, "use_sde", False):
+            raise ConfigError("NoiseCeiling: gSDE's log_std is the std of its noise weights, not "
+                              "of the action; use it without use_sde", field="callback")
         self.start_std = max(self.final_std, float(self._log_std().detach().max().exp()))
 
     def _on_rollout_start(self) -> None:

@@ -202,8 +202,10 @@ def actor_spec(model: Any, vecnorm: Any | None) -> ActorSpec:
                  m.bias.detach().cpu().numpy().astype(np.float32)) for m in layers]
 
     if hasattr(policy, "mlp_extractor"):  # PPO / A2C
-        if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
-            raise ExportError("PPO with gSDE or a squashed output: the exporter handles the Gaussian MLP policy")
+        # gSDE changes the exploration noise only: the deterministic action is still
+        # action_net of the actor's latent. A squashed output is not handled.
+        if getattr(policy, "squash_output", False):
+            raise ExportError("PPO with a squashed output: the exporter handles the unsquashed Gaussian MLP policy")
         if not isinstance(policy.pi_features_extractor, FlattenExtractor):
             raise ExportError(f"features extractor {type(policy.pi_features_extractor).__name__}: only Flatten")
         from .symmetry import MirrorPolicy

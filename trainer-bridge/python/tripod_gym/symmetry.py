@@ -20,6 +20,10 @@ mirror-symmetric; :class:`MirrorObsStats` makes them so after every rollout. The
 policy file holds both branches (:mod:`tripod_gym.export`), so every consumer runs the
 symmetric policy. The triradial (C3) rotations are not used: they turn a forward command
 into a diagonal one, outside the commands Walk samples.
+
+With gSDE (``use_sde``, Walk's exploration) the noise is ``theta^T l`` for weights ``theta``
+drawn every ``sde_sample_freq`` steps and ``l`` the latent of the observation's own branch;
+the mean stays the symmetric average, and the noise is explored, not deployed.
 """
 
 from __future__ import annotations
@@ -238,6 +242,16 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
 
         def _get_constructor_parameters(self) -> dict[str, Any]:
             return {**super()._get_constructor_parameters(), "mirror_task": self.mirror_task}
+
+        def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
+            from stable_baselines3.common.distributions import StateDependentNoiseDistribution
+
+            if not isinstance(self.action_dist, StateDependentNoiseDistribution):
+                return super()._get_action_dist_from_latent(latent_pi)
+            # gSDE's noise is a function of one latent of the inner MLP's width: the
+            # observation's own branch. The mean stays the mirror-equivariant average.
+            own = latent_pi[:, : self.mlp_extractor.latent_dim_pi]
+            return self.action_dist.proba_distribution(self.action_net(latent_pi), self.log_std, own)
 
     class MirrorObsStats(BaseCallback):
         """Keeps VecNormalize's observation statistics mirror-symmetric (after every

@@ -55,6 +55,9 @@ tripod_gym/Walk-v0:
   # log_std_init -1.0 (noise std 0.37, not 0.61): with the leg-odometry observation, -0.5's
   # deterministic policy ran 0.12 m/s too fast at 100k steps and the learning curve fell 34-47%
   # below its start; -1.0 kept it within 7-23% over the first 400k (README "Learned gaits").
+  # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
+  # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
+  # m/s, and seed 2's curve still fell 10% (README "Learned gaits").
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 tripod_gym/LiftLeg-v0:
