@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::motor::{MotorConfig, MotorPreset};
+use crate::odometry::LegOdometry;
 use crate::physics::{ContactConfig, PhysicsParams, SimConfig};
 use crate::randomization::RandomizationConfig;
 use crate::robot::{MassPreset, RobotConfig, RobotModel};
@@ -59,6 +60,18 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
+    /// The leg-odometry estimator at rest, on this config's robot, if its task observes it
+    /// (the env and the robot runtime each run one).
+    pub fn leg_odometry(&self) -> Option<LegOdometry> {
+        self.task.kind.task().leg_odometry().then(|| {
+            LegOdometry::new(
+                &self.robot,
+                self.sim.control_dt_secs(),
+                self.task.tracking_window_secs,
+            )
+        })
+    }
+
     /// Checks every field; the error names the first bad one by its dotted path.
     pub fn validate(&self) -> Result<()> {
         self.robot.validate("robot")?;

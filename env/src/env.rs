@@ -222,13 +222,7 @@ impl TripodEnv {
         let layout = ObservationLayout::for_task(cfg.task.kind);
         let model = RobotModel::new(&cfg.robot);
         let episode = EpisodeParams::new(&cfg, None);
-        let odometry = cfg.task.kind.task().leg_odometry().then(|| {
-            LegOdometry::new(
-                &cfg.robot,
-                cfg.sim.control_dt_secs(),
-                cfg.task.tracking_window_secs,
-            )
-        });
+        let odometry = cfg.leg_odometry();
         Ok(Self {
             num_reward_terms: cfg.task.kind.reward_terms().len(),
             obs: vec![0.0; layout.dim],

@@ -78,11 +78,8 @@ impl LegOdometry {
     /// The unfiltered estimate of one control step: the yaw rate from the gyro, levelled
     /// with the gravity reading, and the planar velocity from the feet in contact (`None`
     /// with no foot in contact).
-    pub fn instantaneous(
-        model: &RobotModel,
-        readings: &SensorReadings,
-        foot_radius_m: f64,
-    ) -> (Option<[f64; 2]>, f64) {
+    pub fn instantaneous(&self, readings: &SensorReadings) -> (Option<[f64; 2]>, f64) {
+        let (model, foot_radius_m) = (&self.model, self.foot_radius_m);
         let omega = Vector3::from(readings.imu_angvel_in_base_rad_per_s);
         let g = Vector3::from(readings.imu_gravity_in_base);
         let up = if g.norm() > 0.0 {
@@ -126,7 +123,7 @@ impl LegOdometry {
     /// [`low_pass_gain`]). With no foot in contact the planar velocity is held; the yaw rate
     /// always follows the gyro (the learned walk spends steps with no foot loaded).
     pub fn update(&mut self, readings: &SensorReadings) {
-        let (planar, yaw_rate) = Self::instantaneous(&self.model, readings, self.foot_radius_m);
+        let (planar, yaw_rate) = self.instantaneous(readings);
         let gain = self.gain;
         if let Some(v) = planar {
             for (f, v) in self.filtered.iter_mut().zip(v) {
@@ -156,8 +153,17 @@ mod tests {
     fn a_platform_sliding_over_planted_feet_reads_its_velocity() {
         // Feet fixed in the world, the platform moving at v: each foot moves at -v relative
         // to the platform. Solve J qdot = -v per leg by finite differences.
-        let model = RobotModel::new(&RobotConfig::default());
-        let mut r = standing(&model);
+        // A point foot: the rolling term is the next test's.
+        let odo = LegOdometry::new(
+            &RobotConfig {
+                foot_radius_m: 0.0,
+                ..RobotConfig::default()
+            },
+            0.02,
+            0.5,
+        );
+        let model = &odo.model;
+        let mut r = standing(model);
         let v_true = Vector3::new(0.12, -0.03, 0.0);
         for leg in 0..NUM_LEGS {
             let q: [f64; 3] = std::array::from_fn(|k| r.joint_pos_rad[3 * leg + k]);
@@ -174,7 +180,7 @@ mod tests {
                 r.joint_vel_rad_per_s[3 * leg + k] = qd[k];
             }
         }
-        let (v, yaw_rate) = LegOdometry::instantaneous(&model, &r, 0.0);
+        let (v, yaw_rate) = odo.instantaneous(&r);
         let v = v.unwrap();
         assert!(
             (v[0] - v_true.x).abs() < 1e-5 && (v[1] - v_true.y).abs() < 1e-5,
@@ -204,7 +210,7 @@ mod tests {
         assert_eq!(odo.velocity()[..2], before[..2]);
         let yaw = before[2] + gain * (0.2 - before[2]);
         assert!((odo.velocity()[2] - yaw).abs() < 1e-12);
-        assert!(LegOdometry::instantaneous(&model, &r, 0.0).0.is_none());
+        assert!(odo.instantaneous(&r).0.is_none());
         odo.reset();
         assert_eq!(odo.velocity(), [0.0; 3]);
     }

@@ -195,13 +195,7 @@ impl<'a> Loop<'a> {
             targets: [0.0; NUM_JOINTS],
             last_action: [0.0; NUM_JOINTS],
             last: SensorReadings::default(),
-            odometry: cfg.task.kind.task().leg_odometry().then(|| {
-                LegOdometry::new(
-                    &cfg.robot,
-                    cfg.sim.control_dt_secs(),
-                    cfg.task.tracking_window_secs,
-                )
-            }),
+            odometry: cfg.leg_odometry(),
             task: TaskState {
                 command: opts.command,
                 ..TaskState::default()

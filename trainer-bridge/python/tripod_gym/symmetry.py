@@ -21,7 +21,7 @@ policy file holds both branches (:mod:`tripod_gym.export`), so every consumer ru
 symmetric policy. The triradial (C3) rotations are not used: they turn a forward command
 into a diagonal one, outside the commands Walk samples.
 
-With gSDE (``use_sde``, Walk's exploration) the noise is ``theta^T l`` for weights ``theta``
+With gSDE (``use_sde``; measured for Walk, not its default) the noise is ``theta^T l`` for weights ``theta``
 drawn every ``sde_sample_freq`` steps and ``l`` the latent of the observation's own branch;
 the mean stays the symmetric average, and the noise is explored, not deployed.
 """
