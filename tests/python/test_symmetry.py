@@ -106,7 +106,7 @@ def test_the_critic_blocks_mirror_with_the_observation() -> None:
 
 
 def test_the_mirror_policy_explores_with_gsde() -> None:
-    """Walk's PPO explores with gSDE (hyperparams/ppo.yml): the mirror policy's noise reads
+    """With gSDE (``use_sde``, measured for Walk, not its default) the mirror policy's noise reads
     one branch's latent, the mean stays mirror-equivariant, the noise is a function of the
     state held between redraws, and a PPO update runs."""
     pytest.importorskip("stable_baselines3")

@@ -52,13 +52,15 @@ tripod_gym/Walk-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  # log_std_init -1.0 (noise std 0.37, not 0.61): with the leg-odometry observation, -0.5's
-  # deterministic policy ran 0.12 m/s too fast at 100k steps and the learning curve fell 34-47%
-  # below its start; -1.0 kept it within 7-23% over the first 400k (README "Learned gaits").
+  # log_std_init -1.5 (noise std 0.22): with more noise the deterministic policy runs too fast
+  # early in training (PPO learns the mean under its noise, which slows the walk) and the
+  # learning curve fell below its start: 34-47% with std 0.61 (-0.5), 5-38% with std 0.37
+  # (-1.0). With 0.22 it stayed above its start on seeds 0, 1 and 2 over 400k steps and over
+  # the 2M of seeds 0 and 2 (README "Learned gaits", "Less initial noise").
   # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
   # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
   # m/s, and seed 2's curve still fell 10% (README "Learned gaits").
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 tripod_gym/LiftLeg-v0:
   n_envs: 16
