@@ -52,11 +52,13 @@ tripod_gym/Walk-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  # log_std_init -1.5 (noise std 0.22): with more noise the deterministic policy runs too fast
-  # early in training (PPO learns the mean under its noise, which slows the walk) and the
-  # learning curve fell below its start: 34-47% with std 0.61 (-0.5), 5-38% with std 0.37
-  # (-1.0). With 0.22 it stayed above its start on seeds 0, 1 and 2 over 400k steps and over
-  # the 2M of seeds 0 and 2 (README "Learned gaits", "Less initial noise").
+  # log_std_init -1.5 (noise std 0.22): with more noise the deterministic policy, whose mean
+  # PPO learns under the noise, stumbles early in training (std 0.37, seed 0: 4 falls in 16
+  # at 200k steps) and the learning curve fell below its start: 34-47% with std 0.61 (-0.5),
+  # 5-38% with std 0.37 (-1.0), 9.6% with std 0.29. With 0.22 it stayed above its start on
+  # seeds 0, 1 and 2 over 400k steps and over the 2M of seeds 0 and 2. The cost: seed 0's
+  # policy falls under pushes in 5 of 48 randomised episodes (0.29 and 0.37: none)
+  # (README "Learned gaits", "Less initial noise").
   # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
   # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
   # m/s, and seed 2's curve still fell 10% (README "Learned gaits").
