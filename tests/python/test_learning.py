@@ -180,7 +180,6 @@ def test_noise_ceiling_narrows_the_exploration_to_its_final_std() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from tripod_gym.errors import ConfigError
     from tripod_gym.sb3 import TripodVecEnv
     from tripod_gym.train import callbacks_from
 
@@ -207,18 +206,66 @@ def test_noise_ceiling_narrows_the_exploration_to_its_final_std() -> None:
         assert std <= 1.0 + (0.2 - 1.0) * progress + 1e-6, seen
     assert seen[-1][1] < 0.3
     assert float(model.policy.log_std[0]) < np.log(0.2), "a learned std below the cap stays"
-    for bad in ("tripod_gym.exploration.Nothing", [{"tripod_gym.exploration.NoiseCeiling": 3}],
-                "collections.OrderedDict",
-                [{"tripod_gym.exploration.NoiseCeiling": {"final": 0.1}}],
-                [{"tripod_gym.exploration.NoiseCeiling": {"final_std": -1.0}}]):
+    _refuses(["tripod_gym.exploration.Nothing", [{"tripod_gym.exploration.NoiseCeiling": 3}],
+              "collections.OrderedDict",
+              [{"tripod_gym.exploration.NoiseCeiling": {"final": 0.1}}],
+              [{"tripod_gym.exploration.NoiseCeiling": {"final_std": -1.0}}]],
+             {"tripod_gym.exploration.NoiseCeiling": {"final_std": 0.2}})
+
+
+def _refuses(bad_entries: list[Any], entry: dict[str, Any]) -> None:
+    """Each of `bad_entries` is a ConfigError, and `entry`'s callback refuses gSDE PPO (its
+    log_std is the std of its noise weights: bounding it would mean something else)."""
+    from stable_baselines3 import PPO
+
+    from tripod_gym.errors import ConfigError
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import callbacks_from
+
+    for bad in bad_entries:
         with pytest.raises(ConfigError):
             callbacks_from(bad)
-    # gSDE's log_std is the std of its noise weights: capping it would mean something else.
-    (ceiling,) = callbacks_from([{"tripod_gym.exploration.NoiseCeiling": {"final_std": 0.2}}])
+    (callback,) = callbacks_from([entry])
     sde = PPO("MlpPolicy", TripodVecEnv(2, task="walk", task_max_episode_steps=20), use_sde=True,
               n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     with pytest.raises(ConfigError, match="gSDE"):
-        sde.learn(32, callback=[ceiling])
+        sde.learn(32, callback=[callback])
+
+
+def test_noise_floor_keeps_the_exploration_above_its_min_std() -> None:
+    """NoiseFloor (the ``callback`` entry) raises every rollout's action std to `min_std`
+    where PPO narrowed it below, and leaves a std above the floor learned."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from tripod_gym.sb3 import TripodVecEnv
+    from tripod_gym.train import callbacks_from
+
+    (floor,) = callbacks_from([{"tripod_gym.exploration.NoiseFloor": {"min_std": 0.2}}])
+    seen: list[list[float]] = []
+
+    class Probe(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            seen.append(self.model.policy.log_std.detach().exp().tolist())
+
+        def _on_step(self) -> bool:
+            return True
+
+    model = PPO("MlpPolicy", TripodVecEnv(2, task="walk", task_max_episode_steps=20),
+                n_steps=16, batch_size=32, n_epochs=4, learning_rate=0.05, seed=0,
+                device="cpu", policy_kwargs={"log_std_init": np.log(0.5)})
+    with torch.no_grad():
+        model.policy.log_std[0] = -3.0  # one action starts below the floor
+    model.learn(160, callback=[floor, Probe()])
+    assert len(seen) == 5 and seen[0][0] == pytest.approx(0.2)
+    assert all(min(stds) >= 0.2 - 1e-6 for stds in seen), seen
+    after = model.policy.log_std.detach().exp()
+    assert float(after[1:].max()) != pytest.approx(0.5), "a std above the floor stays learned"
+    _refuses([[{"tripod_gym.exploration.NoiseFloor": {"min_std": 0}}],
+              [{"tripod_gym.exploration.NoiseFloor": {"min_std": float("nan")}}],
+              [{"tripod_gym.exploration.NoiseFloor": {"floor": 0.1}}]],
+             {"tripod_gym.exploration.NoiseFloor": {"min_std": 0.2}})
 
 
 def test_train_sac_command(tmp_path) -> None:

@@ -47,6 +47,12 @@ def test_every_policy_meets_the_same_commands_and_the_numbers_hang_together() ->
     # The gait walks: more distance than standing still, and a finite energy per metre.
     assert gait["mean"]["distance_m"] > 5 * zero["mean"]["distance_m"]
     assert np.isfinite(gait["mean"]["energy_per_metre_j_per_m"])
+    # The body's motion: standing holds the platform level and still; a gait that shifts
+    # its weight onto two feet tilts and moves the platform.
+    for r in zero["episodes"]:
+        assert 0.0 <= r["mean_tilt_rad"] < 0.02 and 0.0 <= r["height_spread_m"] < 0.002
+    assert gait["mean"]["mean_tilt_rad"] > 2 * zero["mean"]["mean_tilt_rad"]
+    assert gait["mean"]["height_spread_m"] > 2 * zero["mean"]["height_spread_m"]
     table = format_table([zero, gait]).splitlines()
     assert len(table) == 3 and table[1].startswith("zero") and table[2].startswith("shift-and-lift")
 

@@ -6,7 +6,9 @@ policy that is evaluated, exported and deployed drops that noise. For Walk the d
 can be a speed bias: one run (std 0.30-0.38 at the end) walked +0.002 m/s off the command
 with its noise and +0.015 m/s without it, over the same 16 held-out episodes (README
 "Learned gaits"). Narrowing the noise towards the end of training lets the mean action
-settle where the noise-free policy runs. Measured, not in the main job's hyperparameters.
+settle where the noise-free policy runs (`NoiseCeiling`, measured, not kept). The noise also
+carries the rollouts into states a push leads to; `NoiseFloor` keeps it from narrowing below
+a given std.
 """
 
 from __future__ import annotations
@@ -18,7 +20,25 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from .errors import ConfigError
 
-__all__ = ["NoiseCeiling"]
+__all__ = ["NoiseCeiling", "NoiseFloor"]
+
+
+def _positive_std(owner: str, name: str, value: Any) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"{owner} {name} {value!r}: a number > 0", field="callback")
+    return float(value)
+
+
+def _action_log_std(owner: str, model: Any) -> Any:
+    """The policy's state-independent action log-std, or a typed error where it has none."""
+    if getattr(model, "use_sde", False):
+        raise ConfigError(f"{owner}: gSDE's log_std is the std of its noise weights, not of the "
+                          "action; use it without use_sde", field="callback")
+    log_std = getattr(model.policy, "log_std", None)
+    if log_std is None:
+        raise ConfigError(f"{owner}: the policy has no state-independent log_std (PPO's "
+                          "Gaussian policy without use_sde)", field="callback")
+    return log_std
 
 
 class NoiseCeiling(BaseCallback):  # type: ignore[misc]
@@ -29,18 +49,8 @@ class NoiseCeiling(BaseCallback):  # type: ignore[misc]
 
     def __init__(self, final_std: float, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if not (isinstance(final_std, (int, float)) and math.isfinite(final_std) and final_std > 0):
-            raise ConfigError(f"NoiseCeiling final_std {final_std!r}: a number > 0",
-                              field="callback")
-        self.final_std = float(final_std)
+        self.final_std = _positive_std("NoiseCeiling", "final_std", final_std)
         self.start_std = math.nan
-
-    def _log_std(self) -> Any:
-        log_std = getattr(self.model.policy, "log_std", None)
-        if log_std is None:
-            raise ConfigError("NoiseCeiling: the policy has no state-independent log_std "
-                              "(PPO's Gaussian policy without use_sde)", field="callback")
-        return log_std
 
     def ceiling(self, progress: float) -> float:
         """The std ceiling at `progress` (0 to 1) of the budget."""
@@ -48,17 +58,41 @@ class NoiseCeiling(BaseCallback):  # type: ignore[misc]
         return self.start_std + (self.final_std - self.start_std) * p
 
     def _on_training_start(self) -> None:
-        if getattr(self.model, "use_sde", False):
-            raise ConfigError("NoiseCeiling: gSDE's log_std is the std of its noise weights, not "
-                              "of the action; use it without use_sde", field="callback")
-        self.start_std = max(self.final_std, float(self._log_std().detach().max().exp()))
+        log_std = _action_log_std("NoiseCeiling", self.model)
+        self.start_std = max(self.final_std, float(log_std.detach().max().exp()))
 
     def _on_rollout_start(self) -> None:
         total = max(1, int(self.model._total_timesteps))
         cap = self.ceiling(self.model.num_timesteps / total)
-        log_std = self._log_std()
-        log_std.data.clamp_(max=math.log(cap))
+        _action_log_std("NoiseCeiling", self.model).data.clamp_(max=math.log(cap))
         self.logger.record("train/noise_ceiling_std", cap)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class NoiseFloor(BaseCallback):  # type: ignore[misc]
+    """Holds the policy's state-independent action std (SB3's ``log_std``, per action) at or
+    above `min_std`; above it the std stays learned. Applied before each rollout, as
+    `NoiseCeiling`, so each rollout and its update share one distribution (an initial std
+    below the floor is raised at the first rollout).
+
+    Why: PPO narrows Walk's noise as it learns (std 0.22 at the start, 0.13 after 2M steps),
+    and with it the states the rollouts visit off the nominal gait. Seed 0's policy trained
+    so fell under pushes in 5 of 48 randomised episodes, where runs whose std ended at
+    0.16-0.20 fell in none (README "Learned gaits")."""
+
+    def __init__(self, min_std: float, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.min_std = _positive_std("NoiseFloor", "min_std", min_std)
+
+    def _on_training_start(self) -> None:
+        _action_log_std("NoiseFloor", self.model)
+
+    def _on_rollout_start(self) -> None:
+        log_std = _action_log_std("NoiseFloor", self.model)
+        log_std.data.clamp_(min=math.log(self.min_std))
+        self.logger.record("train/noise_floor_std", self.min_std)
 
     def _on_step(self) -> bool:
         return True

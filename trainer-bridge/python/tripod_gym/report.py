@@ -18,6 +18,10 @@ deployment) with one env per episode, so episode ``k`` of every policy starts fr
 - each positive reward term's share of its maximum (the term's sum over the steps divided by
   its weight times the steps);
 - a fall (terminated, not by a physics fault) and the electrical energy per metre travelled;
+- how much the body rocks and bounces: the platform's mean tilt (rad) and the standard
+  deviation of its height (m). Both scripted gaits tilt 0.03-0.05 rad and bounce 6-8 mm; a
+  learned walk can match their return while rocking 0.2 rad and bouncing 26 mm, a gait no
+  one deploys on servos and one that pushes tip over more easily (README "Learned gaits");
 - for LiftLeg, the share of the steps in which the lifted foot's contact sensor reads no
   contact (the thesis's two-leg stance).
 
@@ -93,6 +97,7 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
     distance = float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
     energy = float(np.clip(ep.infos["electrical_power"][1:], 0, None).sum() * dt)
     fault = bool(ep.infos["physics_fault"][-1])
+    tilt, height = ep.infos["tilt"][1:], ep.infos["base_height"][1:]
     return {
         "seed": ep.seed,
         "steps": len(ep),
@@ -115,6 +120,8 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         "distance_m": distance,
         "energy_j": energy,
         "energy_per_metre_j_per_m": energy / distance if distance > 1e-3 else float("inf"),
+        "mean_tilt_rad": float(tilt.mean()) if tilt.size else float("nan"),
+        "height_spread_m": float(height.std()) if height.size else float("nan"),
         **lifted,
     }
 
@@ -188,7 +195,8 @@ def baselines(run_or_policy: str, config_toml: str, episodes: int, seed: int,
 def format_table(reports: list[dict[str, Any]]) -> str:
     """The baseline table, one line per policy (means over its episodes)."""
     head = (f"{'policy':<28} {'return':>8} {'falls':>5} {'v err':>6} {'v err 1s':>8} "
-            f"{'v bias':>7} {'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7} {'lifted':>6}")
+            f"{'v bias':>7} {'w err':>6} {'w err 1s':>8} {'lin share':>9} {'yaw share':>9} {'J/m':>7} "
+            f"{'tilt':>5} {'h sd mm':>7} {'lifted':>6}")
     lines = [head]
     for r in reports:
         m = r["mean"]
@@ -203,5 +211,6 @@ def format_table(reports: list[dict[str, Any]]) -> str:
             f"{share.get('lin_vel_tracking', float('nan')):>9.2f} "
             f"{share.get('yaw_rate_tracking', float('nan')):>9.2f} "
             f"{m['energy_per_metre_j_per_m']:>7.1f} "
+            f"{m['mean_tilt_rad']:>5.3f} {m['height_spread_m'] * 1e3:>7.1f} "
             f"{m.get('lifted_foot_fraction', float('nan')):>6.2f}")
     return "\n".join(lines)

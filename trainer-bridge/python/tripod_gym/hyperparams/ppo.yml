@@ -41,7 +41,14 @@ tripod_gym/Walk-v0:
   # rapier scored 13-20% below reduced for policies trained on reduced alone, 7-12% with it;
   # it costs 10-20% more training time). (Ending episodes on the runtime's tracking-error stop,
   # task_max_tracking_error_rad=0.6, was measured worse: 5 of 16 episodes stopped.)
-  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125)"
+  # Walk's reward, reweighted for training (README "Learned gaits", "A level body"): the
+  # platform's tilt costs 10x the default (task_weights_upright 10). With the default the
+  # std 0.22 policies learned a rocking walk (mean tilt 0.19-0.25 rad, the scripted gaits
+  # 0.03-0.05) that scored as well as a level one and tipped over under pushes (seed 0: 5
+  # falls in 48 randomised episodes). Level (0.05 rad), seed 0's speed error over 1 s windows
+  # rose from 0.013 to 0.023 m/s; velocity tracking weighted 3, not 2
+  # (task_weights_lin_vel_tracking) brought it to 0.019.
+  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125, task_weights_upright=10.0, task_weights_lin_vel_tracking=3.0)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024
@@ -56,8 +63,8 @@ tripod_gym/Walk-v0:
   # PPO learns under the noise, stumbles early in training (std 0.37, seed 0: 4 falls in 16
   # at 200k steps) and the learning curve fell below its start: 34-47% with std 0.61 (-0.5),
   # 5-38% with std 0.37 (-1.0), 9.6% with std 0.29. With 0.22 it stayed above its start on
-  # seeds 0, 1 and 2 over 400k steps and over the 2M of seeds 0 and 2. The cost: seed 0's
-  # policy falls under pushes in 5 of 48 randomised episodes (0.29 and 0.37: none)
+  # seeds 0, 1 and 2 over 400k steps and over the 2M of seeds 0 and 2. With the default
+  # reward weights seed 0's policy then rocked and fell under pushes (env_kwargs above)
   # (README "Learned gaits", "Less initial noise").
   # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
   # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
