@@ -6,9 +6,8 @@ policy that is evaluated, exported and deployed drops that noise. For Walk the d
 can be a speed bias: one run (std 0.30-0.38 at the end) walked +0.002 m/s off the command
 with its noise and +0.015 m/s without it, over the same 16 held-out episodes (README
 "Learned gaits"). Narrowing the noise towards the end of training lets the mean action
-settle where the noise-free policy runs (`NoiseCeiling`, measured, not kept). The noise also
-carries the rollouts into states a push leads to; `NoiseFloor` keeps it from narrowing below
-a given std.
+settle where the noise-free policy runs (`NoiseCeiling`). `NoiseFloor` keeps the noise from
+narrowing below a given std. Both measured, neither in the main job's hyperparameters.
 """
 
 from __future__ import annotations
@@ -77,10 +76,10 @@ class NoiseFloor(BaseCallback):  # type: ignore[misc]
     `NoiseCeiling`, so each rollout and its update share one distribution (an initial std
     below the floor is raised at the first rollout).
 
-    Why: PPO narrows Walk's noise as it learns (std 0.22 at the start, 0.13 after 2M steps),
-    and with it the states the rollouts visit off the nominal gait. Seed 0's policy trained
-    so fell under pushes in 5 of 48 randomised episodes, where runs whose std ended at
-    0.16-0.20 fell in none (README "Learned gaits")."""
+    Why it was tried: PPO narrows Walk's noise as it learns (std 0.22 at the start, 0.13 after
+    2M steps), and seed 0's policy trained so fell under pushes, where runs whose std ended at
+    0.16-0.20 did not. Held at 0.2 it fell as often (5 of 48 randomised episodes): the falls
+    came from the rocking gait it learned, not from the noise (README "A level body")."""
 
     def __init__(self, min_std: float, verbose: int = 0) -> None:
         super().__init__(verbose)

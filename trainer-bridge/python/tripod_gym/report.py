@@ -20,7 +20,7 @@ deployment) with one env per episode, so episode ``k`` of every policy starts fr
 - a fall (terminated, not by a physics fault) and the electrical energy per metre travelled;
 - how much the body rocks and bounces: the platform's mean tilt (rad) and the standard
   deviation of its height (m). Both scripted gaits tilt 0.03-0.05 rad and bounce 6-8 mm; a
-  learned walk can match their return while rocking 0.2 rad and bouncing 26 mm, a gait no
+  learned walk can match their return while rocking 0.19-0.25 rad and bouncing 27 mm, a gait no
   one deploys on servos and one that pushes tip over more easily (README "Learned gaits");
 - for LiftLeg, the share of the steps in which the lifted foot's contact sensor reads no
   contact (the thesis's two-leg stance).
@@ -97,7 +97,8 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
     distance = float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
     energy = float(np.clip(ep.infos["electrical_power"][1:], 0, None).sum() * dt)
     fault = bool(ep.infos["physics_fault"][-1])
-    tilt, height = ep.infos["tilt"][1:], ep.infos["base_height"][1:]
+    mean_tilt, _ = _bias_spread(ep.infos["tilt"][1:])
+    _, height_spread = _bias_spread(ep.infos["base_height"][1:])
     return {
         "seed": ep.seed,
         "steps": len(ep),
@@ -120,8 +121,8 @@ def episode_report(ep: Episode, config: dict[str, Any]) -> dict[str, Any]:
         "distance_m": distance,
         "energy_j": energy,
         "energy_per_metre_j_per_m": energy / distance if distance > 1e-3 else float("inf"),
-        "mean_tilt_rad": float(tilt.mean()) if tilt.size else float("nan"),
-        "height_spread_m": float(height.std()) if height.size else float("nan"),
+        "mean_tilt_rad": mean_tilt,
+        "height_spread_m": height_spread,
         **lifted,
     }
 
