@@ -136,3 +136,39 @@ def test_the_mirror_policy_explores_with_gsde() -> None:
     assert np.array_equal(a, again)
     assert np.abs(a - mean).max() > 1e-4
     assert torch.isfinite(log_prob).all()
+
+
+def test_the_mirror_policy_batches_its_branches_without_autograd() -> None:
+    """Without autograd (collecting a rollout, evaluating) the mirror policy runs the
+    observation and its mirror as one batch from 8 rows on (fewer run as two passes); at the
+    rows training uses (16 envs on one torch thread, 1024-row minibatches, a truncated
+    episode's one-row bootstrap) it gives the two passes' values, means and
+    log-probabilities to the last bit, so the speed-up leaves training runs as they were."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    import torch
+    from tripod_gym.critic import CRITIC_DIM
+    from tripod_gym.symmetry import MirrorPolicy
+
+    dim = mirror_maps("walk").obs_index.size + CRITIC_DIM
+    torch.manual_seed(0)
+    policy = MirrorPolicy(gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32),
+                          gym.spaces.Box(-1, 1, (9,), np.float32), lambda _: 1e-3,
+                          mirror_task="walk", log_std_init=-1.5,
+                          net_arch=dict(pi=[256, 256], vf=[128, 128]))
+    threads = torch.get_num_threads()
+    rng = np.random.default_rng(3)
+    try:
+        for rows, n_threads in ((8, 1), (8, 2), (16, 1), (1024, threads), (1, 1)):
+            torch.set_num_threads(n_threads)
+            obs = torch.as_tensor(rng.normal(size=(rows, dim)), dtype=torch.float32)
+            act = torch.as_tensor(rng.normal(0, 0.3, (rows, 9)), dtype=torch.float32)
+            with torch.no_grad():
+                batched = policy.evaluate_actions(obs, act)[:2], policy.get_distribution(obs).mode()
+            value, log_prob, _ = policy.evaluate_actions(obs, act)
+            assert torch.is_grad_enabled() and log_prob.requires_grad
+            mean = policy.get_distribution(obs).mode()
+            for fast, slow in zip([*batched[0], batched[1]], [value, log_prob, mean]):
+                assert torch.equal(fast, slow.detach()), rows
+    finally:
+        torch.set_num_threads(threads)

@@ -54,6 +54,8 @@ _VECTOR_SIGNS = {
 #: Per-entry signs of the other blocks that reflecting y leaves in place.
 _SCALAR_BLOCKS = {"base_height": (1.0,)}
 _JOINT_BLOCKS = ("joint_pos_from_nominal", "joint_vel", "last_action")
+#: Rows from which the mirror policy runs both branches as one batch without autograd.
+_BATCHED_ROWS = 8
 _LEG_BLOCKS = ("leg_load", "foot_contact", "lift_leg_one_hot")
 
 
@@ -178,18 +180,29 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
         def _mirror(self, features: torch.Tensor) -> torch.Tensor:
             return features[:, self.obs_index] * self.obs_sign
 
+        def _both(self, net: Any, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            """`net` on the observation and on its mirror. Without autograd (collecting a
+            rollout, evaluating, predicting) as one batch of twice the rows: at the rollout's
+            16 rows a pass costs mostly its layer calls (the policy's forward pass fell from
+            1.1 to 0.87 ms). From 8 rows on, torch's CPU products give each row the value it
+            has alone, so training collects what it did with two passes (asserted at 8, 16
+            and 1024 rows, tests/python/test_symmetry.py); at fewer (a truncated episode's
+            bootstrap value is one row) they round differently, so two passes there. With
+            autograd as two passes too: one product over both would add the gradients in
+            another order."""
+            if torch.is_grad_enabled() or features.shape[0] < _BATCHED_ROWS:
+                return net(features), net(self._mirror(features))
+            own, mirrored = net(torch.cat([features, self._mirror(features)])).chunk(2)
+            return own, mirrored
+
         def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             return self.forward_actor(features), self.forward_critic(features)
 
         def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
-            features = features * self.actor_mask
-            own: torch.Tensor = self.inner.forward_actor(features)
-            mirrored: torch.Tensor = self.inner.forward_actor(self._mirror(features))
-            return torch.cat([own, mirrored], dim=-1)
+            return torch.cat(self._both(self.inner.forward_actor, features * self.actor_mask), dim=-1)
 
         def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
-            own: torch.Tensor = self.inner.forward_critic(features)
-            mirrored: torch.Tensor = self.inner.forward_critic(self._mirror(features))
+            own, mirrored = self._both(self.inner.forward_critic, features)
             return 0.5 * (own + mirrored)
 
     class _MirrorHead(nn.Module):
@@ -205,9 +218,13 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
             self.register_buffer("act_sign", torch.as_tensor(maps.act_sign, dtype=torch.float32))
 
         def forward(self, latent: torch.Tensor) -> torch.Tensor:
-            own, mirrored = latent.chunk(2, dim=-1)
-            back = self.linear(mirrored)[:, self.act_index] * self.act_sign
-            return 0.5 * (self.linear(own) + back)
+            if torch.is_grad_enabled() or latent.shape[0] < _BATCHED_ROWS:  # see _MirrorExtractor._both
+                own_latent, mirrored_latent = latent.chunk(2, dim=-1)
+                own, mirrored = self.linear(own_latent), self.linear(mirrored_latent)
+            else:  # the branches as rows (n, 2, width): one product
+                both = self.linear(latent.reshape(latent.shape[0], 2, -1))
+                own, mirrored = both[:, 0], both[:, 1]
+            return 0.5 * (own + mirrored[:, self.act_index] * self.act_sign)
 
     class MirrorPolicy(ActorCriticPolicy):
         """PPO's ``MlpPolicy`` with a mirror-equivariant mean action and a mirror-invariant

@@ -323,6 +323,9 @@ def train(args: argparse.Namespace) -> Path:
     (run / "hyperparams.yml").write_text(yaml.safe_dump(used, sort_keys=False))
 
     torch.set_num_threads(max(1, args.torch_threads))
+    # SB3 builds a torch Normal for every forward pass; its argument checks (a finite mean,
+    # a positive std: exp(log_std) always is) took 15% of the rollout's forward at 16 envs.
+    torch.distributions.Distribution.set_default_validate_args(False)
 
     def make(num_envs: int) -> VecEnv:
         return wrapper(TripodVecEnv(num_envs, config=config_toml, num_threads=args.threads))

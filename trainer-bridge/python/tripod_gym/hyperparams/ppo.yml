@@ -47,8 +47,11 @@ tripod_gym/Walk-v0:
   # 0.03-0.05) that scored as well as a level one and tipped over under pushes (seed 0: 5
   # falls in 48 randomised episodes). Level (0.05 rad), seed 0's speed error over 1 s windows
   # rose from 0.013 to 0.023 m/s; velocity tracking weighted 3, not 2
-  # (task_weights_lin_vel_tracking) brought it to 0.019.
-  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125, task_weights_upright=10.0, task_weights_lin_vel_tracking=3.0)"
+  # (task_weights_lin_vel_tracking), brought it to 0.019, weighted 4 to 0.012-0.015 (seeds
+  # 0, 1, 2; the learning curve then never fell below its start, and MuJoCo scored 5% below
+  # reduced, not 31%), at a tilt of 0.13-0.15 rad on seeds 0 and 2 (README "Velocity
+  # tracking weighted 4").
+  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125, task_weights_upright=10.0, task_weights_lin_vel_tracking=4.0)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024
@@ -69,6 +72,9 @@ tripod_gym/Walk-v0:
   # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
   # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
   # m/s, and seed 2's curve still fell 10% (README "Learned gaits").
+  # A smaller critic (vf=[128, 128]) cut PPO's update step by 29% but was measured and not
+  # kept: seed 0's speed error rose to 0.024 m/s, its curve fell 6% at 400k and it fell in 9
+  # of 16 episodes on the simple mass preset (README "A cheaper forward pass").
   policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 tripod_gym/LiftLeg-v0:
