@@ -54,9 +54,9 @@ _VECTOR_SIGNS = {
 #: Per-entry signs of the other blocks that reflecting y leaves in place.
 _SCALAR_BLOCKS = {"base_height": (1.0,)}
 _JOINT_BLOCKS = ("joint_pos_from_nominal", "joint_vel", "last_action")
+_LEG_BLOCKS = ("leg_load", "foot_contact", "lift_leg_one_hot")
 #: Rows from which the mirror policy runs both branches as one batch without autograd.
 _BATCHED_ROWS = 8
-_LEG_BLOCKS = ("leg_load", "foot_contact", "lift_leg_one_hot")
 
 
 class MirrorMaps:
@@ -147,6 +147,11 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
     from stable_baselines3.common.policies import ActorCriticPolicy
     from torch import nn
 
+    def _one_batch(x: torch.Tensor) -> bool:
+        """Whether the mirror policy runs both branches of `x` as one batch (see
+        ``_MirrorExtractor._both``)."""
+        return not torch.is_grad_enabled() and x.shape[0] >= _BATCHED_ROWS
+
     class _MirrorExtractor(nn.Module):
         """SB3's MLP extractor run on the observation and its mirror: the actor's latent is
         both branches side by side, the critic's their mean."""
@@ -184,13 +189,13 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
             """`net` on the observation and on its mirror. Without autograd (collecting a
             rollout, evaluating, predicting) as one batch of twice the rows: at the rollout's
             16 rows a pass costs mostly its layer calls (the policy's forward pass fell from
-            1.1 to 0.87 ms). From 8 rows on, torch's CPU products give each row the value it
+            1.009 to 0.899 ms, medians). From 8 rows on, torch's CPU products give each row the value it
             has alone, so training collects what it did with two passes (asserted at 8, 16
             and 1024 rows, tests/python/test_symmetry.py); at fewer (a truncated episode's
             bootstrap value is one row) they round differently, so two passes there. With
             autograd as two passes too: one product over both would add the gradients in
             another order."""
-            if torch.is_grad_enabled() or features.shape[0] < _BATCHED_ROWS:
+            if not _one_batch(features):
                 return net(features), net(self._mirror(features))
             own, mirrored = net(torch.cat([features, self._mirror(features)])).chunk(2)
             return own, mirrored
@@ -218,7 +223,7 @@ try:  # The policy classes need torch and SB3 (the train extra); the maps need n
             self.register_buffer("act_sign", torch.as_tensor(maps.act_sign, dtype=torch.float32))
 
         def forward(self, latent: torch.Tensor) -> torch.Tensor:
-            if torch.is_grad_enabled() or latent.shape[0] < _BATCHED_ROWS:  # see _MirrorExtractor._both
+            if not _one_batch(latent):
                 own_latent, mirrored_latent = latent.chunk(2, dim=-1)
                 own, mirrored = self.linear(own_latent), self.linear(mirrored_latent)
             else:  # the branches as rows (n, 2, width): one product
