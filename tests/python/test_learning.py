@@ -116,6 +116,8 @@ def test_train_and_evaluate_commands(tmp_path) -> None:
     reports = json.loads((run / "baselines-2ep-seed123456.json").read_text())
     assert [r["policy"] for r in reports][1:] == ["zero", "shift-and-lift", "kick-and-swing"]
     assert all(len(r["episodes"]) == 2 for r in reports) and "zero" in base.stdout
+    # It says which robot it ran on: the run's config keeps Walk's training randomisation.
+    assert config["randomization"]["enabled"] and "randomisation on" in base.stdout, base.stdout
     ev = subprocess.run(again + ["--force"], capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-3000:]
     forced = json.loads(own.read_text())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -295,7 +296,10 @@ def baselines_main(a: argparse.Namespace) -> None:
     reports = baselines(str(run), config_toml, a.episodes, a.seed, a.threads)
     for r in reports:
         r["config_overrides"] = overrides
-    changed = f", config with {', '.join(a.set)}" if a.set else ""
+    # Say which robot the table is on: a run's config keeps its training randomisation.
+    randomised = tomllib.loads(config_toml).get("randomization", {}).get("enabled", False)
+    changed = f", config with {', '.join(a.set)}" if a.set else (
+        f", the run's config (randomisation {'on' if randomised else 'off'})")
     print(f"{a.episodes} episodes per policy, seeds {a.seed}..{a.seed + a.episodes - 1}{changed} "
           "(tracking errors: step by step and over 1 s windows; v bias: the mean of the 1 s "
           "speed errors, + too fast; shares of each term's maximum)")

@@ -21,11 +21,13 @@ tripod_gym/Stand-v0:
 
 tripod_gym/Walk-v0:
   n_envs: 16
-  # 2M, not 1.5M: the speed error over 1 s windows fell from 0.019-0.021 to 0.017-0.019 m/s
-  # (seed 0, three held-out seed sets) and from 0.021 to 0.017 (seed 1); seed 2 stayed at
-  # 0.023-0.024. With leg odometry in the observation: 0.016 on seeds 0 and 2, 433-454 s of
-  # training on the 2026-12-24 machine (README "Learned gaits").
-  n_timesteps: !!float 2e6
+  # 1.2M: at velocity weight 4 the 1.2M checkpoints of seeds 0, 1 and 2 already met every
+  # walk aim (speed error over 1 s windows 0.012-0.018 m/s on four held-out seed sets, no
+  # falls on rapier, under randomisation or on the simple preset), in 60% of 2M's training
+  # time (416-461 s); 1M missed (0.021 m/s on seed 0). 2M went on to 0.012-0.015 m/s, but
+  # seeds 2 and 3 then fell on the simple preset (README "1.2M steps, velocity tracking
+  # weighted 5"). At velocity weight 2, 2M had beaten 1.5M.
+  n_timesteps: !!float 1.2e6
   # Mirror-symmetric by construction (tripod_gym.symmetry.MirrorPolicy; tripod_gym's train
   # resolves the name): a plain MLP learned to turn one way only.
   policy: 'MirrorMlpPolicy'
@@ -47,11 +49,12 @@ tripod_gym/Walk-v0:
   # 0.03-0.05) that scored as well as a level one and tipped over under pushes (seed 0: 5
   # falls in 48 randomised episodes). Level (0.05 rad), seed 0's speed error over 1 s windows
   # rose from 0.013 to 0.023 m/s; velocity tracking weighted 3, not 2
-  # (task_weights_lin_vel_tracking), brought it to 0.019, weighted 4 to 0.012-0.015 (seeds
-  # 0, 1, 2; the learning curve then never fell below its start, and MuJoCo scored 5% below
-  # reduced, not 31%), at a tilt of 0.13-0.15 rad on seeds 0 and 2 (README "Velocity
-  # tracking weighted 4").
-  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125, task_weights_upright=10.0, task_weights_lin_vel_tracking=4.0)"
+  # (task_weights_lin_vel_tracking), brought it to 0.019, weighted 4 to 0.012-0.015 over 2M
+  # steps (seeds 0, 1, 2), at a tilt of 0.13-0.15 rad on seeds 0 and 2 (README "Velocity
+  # tracking weighted 4"). Over 1.2M steps, weight 4 left seed 3 at 0.022 m/s; weighted 5
+  # seeds 0, 2 and 3 track to 0.013-0.017 and walk level again (0.04-0.06 rad), with
+  # yaw-rate errors of 0.026-0.044 rad/s (README "1.2M steps, velocity tracking weighted 5").
+  env_kwargs: "dict(motor_max_target_rate_rad_per_s=16.0, motor_latency_steps=2, randomization_enabled=True, randomization_rapier_episode_share=0.125, task_weights_upright=10.0, task_weights_lin_vel_tracking=5.0)"
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 1024
