@@ -71,7 +71,11 @@ tripod_gym/Walk-v0:
   # 5-38% with std 0.37 (-1.0), 9.6% with std 0.29. With 0.22 it stayed above its start on
   # seeds 0, 1 and 2 over 400k steps and over the 2M of seeds 0 and 2. With the default
   # reward weights seed 0's policy then rocked and fell under pushes (env_kwargs above)
-  # (README "Learned gaits", "Less initial noise").
+  # (README "Learned gaits", "Less initial noise"). At the weights above, three training
+  # seeds of six dip 5.4-15.4% below their start at 100k-300k (in two, the noise slows the
+  # walk and the noise-free mean overshoots the command). Std 0.17 (-1.75) left one seed of
+  # six dipping (3.5%) but its policies scored 11-21% below reduced on MuJoCo, against 2-5%
+  # at 0.22: not kept (README "Initial noise std 0.17, measured and not kept").
   # gSDE (use_sde: True, sde_sample_freq: 4, log_std_init -3.5, target_kl: 0.02) was measured
   # and not kept: seed 0's curve no longer dipped (-2.7%) but its speed error rose to 0.022
   # m/s, and seed 2's curve still fell 10% (README "Learned gaits").
